@@ -1,0 +1,1 @@
+"""Backends that ship with bilo itself (no physics): `analytic`, and later `hardware`."""

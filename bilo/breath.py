@@ -1,0 +1,77 @@
+"""Breath generation: when breaths end and what the mask measures (for simulated backends).
+
+A simulated backend knows the noise-free metabolic cost; this module turns it into what a
+metabolic cart reports breath by breath: irregular breath intervals around a mean rate, eq. 1
+dynamics with the subject's tau (`bilo.sensor`), and additive measurement noise whose SD is set
+by the signal-to-noise ratio.
+
+SNR convention: SNR = (gross metabolic power of unpowered walking) / (noise SD). Breath-by-breath
+noise is roughly independent of the metabolic rate (physiology.md), so one SD per subject.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bilo.sensor import step
+from bilo.validation import check_range
+
+
+@dataclass(frozen=True)
+class BreathSettings:
+    """How one simulated subject breathes.
+
+    Attributes:
+        tau_s: the metabolic time constant (s).
+        noise_sd: the SD of the additive measurement noise (W/kg).
+        rate_per_min: mean breathing rate while walking (seed: about 19 per minute).
+        interval_cv: coefficient of variation of the breath intervals (breath-to-breath
+            irregularity; an assumption, about 0.25 for walking adults).
+        min_interval_s: shortest breath (s).
+    """
+
+    tau_s: float
+    noise_sd: float
+    rate_per_min: float = 19.0
+    interval_cv: float = 0.25
+    min_interval_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_range("rate_per_min", self.rate_per_min, 4, 60)
+        check_range("interval_cv", self.interval_cv, 0, 1)
+        check_range("min_interval_s", self.min_interval_s, 0.2, 60.0 / self.rate_per_min)
+        check_range("tau_s", self.tau_s, 10, 600)
+        check_range("noise_sd", self.noise_sd, 0, None)
+
+    @property
+    def mean_interval_s(self) -> float:
+        return 60.0 / self.rate_per_min
+
+
+class BreathSensor:
+    """The state of one subject's metabolic measurement: time, the eq. 1 state, and the noise.
+
+    Call `next_interval` to learn when the next breath ends, advance the world that long, then
+    `measure` with the cost averaged over that interval.
+    """
+
+    def __init__(self, settings: BreathSettings, rng: np.random.Generator, y0: float) -> None:
+        self.settings = settings
+        self._rng = rng
+        self.y = float(y0)
+        self.t_s = 0.0
+
+    def next_interval(self) -> float:
+        """Draw the length of the next breath (gamma-distributed, floored at the minimum)."""
+        s = self.settings
+        if s.interval_cv == 0:
+            return s.mean_interval_s
+        shape = 1.0 / s.interval_cv**2
+        h = float(self._rng.gamma(shape, s.mean_interval_s / shape))
+        return max(h, s.min_interval_s)
+
+    def measure(self, h_s: float, x_mean: float) -> float:
+        """End a breath of length `h_s` with mean cost `x_mean`; returns the noisy measurement."""
+        self.y = step(self.y, x_mean, h_s, self.settings.tau_s)
+        self.t_s += h_s
+        return self.y + float(self._rng.normal(0.0, self.settings.noise_sd))

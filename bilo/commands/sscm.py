@@ -1,0 +1,74 @@
+"""`bilo sscm`: the seed's steady-state cost mapping on a backend."""
+
+import argparse
+
+from bilo.command import Command, Result
+from bilo.commands.common import add_backend, add_out, format_p
+from bilo.mapping import exact, schedule_rng, sscm_day
+from bilo.progress import Progress
+from bilo.records import prepare_dir
+from bilo.session import RunSpec, default_out_dir, make_backend
+from bilo.sscm import TAU_CONDITIONS
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    add_backend(parser)
+    parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
+    parser.add_argument(
+        "--exact", action="store_true", help="noise-free steady-state costs instead of the protocol"
+    )
+    parser.add_argument(
+        "--tau-from",
+        choices=TAU_CONDITIONS,
+        default="powered",
+        help="breaths used to fit tau: the seed's powered conditions (default), or all",
+    )
+
+    add_out(parser)
+
+
+def _execute(args: argparse.Namespace, progress: Progress) -> Result:
+    spec = RunSpec(backend=args.backend, subject=args.subject, seed=args.seed, out_dir=args.out)
+    with make_backend(spec) as backend:
+        if args.exact:
+            return {**exact(backend), "out_dir": None}
+        out_dir = prepare_dir(args.out or default_out_dir(spec).with_name(
+            default_out_dir(spec).name + "-sscm"))
+        result = sscm_day(
+            backend,
+            schedule_rng(args.seed, args.subject),
+            out_dir,
+            tau_conditions=args.tau_from,
+            progress=progress,
+        )
+    truth = backend.subject.truth
+    result["p_optimum_true"] = None if truth is None else truth.p_optimum
+    result["tau_true_s"] = backend.subject.tau_s
+    result["out_dir"] = str(out_dir)
+    return result
+
+
+def summarize(r: Result) -> str:
+    pairs = ", ".join(f"{p:.2f}: {x:.2f}" for p, x in zip(r["settings"], r["x_bar"], strict=True))
+    lines = [
+        f"SSCM of subject {r['subject']}" + (" (exact, noise-free)" if r["tau_s"] is None else ""),
+        f"  standing {r['standing_w_per_kg']:.2f} W/kg gross; unpowered {r['unpowered_w_per_kg']:.2f} W/kg net",
+        f"  net cost by onset (W/kg): {pairs}",
+        f"  cubic optimum p = {format_p(r['p_optimum'])}; depth {100 * r['depth_fraction']:.1f}%",
+    ]
+    if r["tau_s"] is not None:
+        true_tau = r.get("tau_true_s")
+        known = f" (true {true_tau:.1f} s)" if true_tau else ""
+        lines.append(f"  fitted tau {r['tau_s']:.1f} s{known}; true optimum {format_p(r.get('p_optimum_true'))}")
+    if r.get("out_dir"):
+        lines.append(f"  records in {r['out_dir']}")
+    return "\n".join(lines)
+
+
+SSCM = Command(
+    name="sscm",
+    help="the seed's steady-state cost mapping protocol (or --exact noise-free costs)",
+    add_arguments=_arguments,
+    execute=_execute,
+    summarize=summarize,
+)

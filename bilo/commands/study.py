@@ -1,0 +1,77 @@
+"""`bilo study`: many subjects and optimizers, the Table II analogue."""
+
+import argparse
+
+from bilo import plugins
+from bilo.command import Command, Result
+from bilo.commands.common import add_backend, add_out
+from bilo.progress import Progress
+from bilo.study import EXECUTORS, StudySpec, run_study
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    add_backend(parser)
+    parser.add_argument("--subjects", type=int, default=8, help="subjects 0..N-1 (default 8)")
+    parser.add_argument(
+        "--optimizer",
+        nargs="+",
+        default=["koller"],
+        metavar="NAME",
+        help=f"optimizers to compare (installed: {', '.join(plugins.available(plugins.OPTIMIZERS))})",
+    )
+    parser.add_argument("--minutes", type=float, default=50.0, help="session length (default 50)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: all cores)"
+    )
+    parser.add_argument("--executor", choices=EXECUTORS, default="local", help="where runs execute")
+    add_out(parser)
+
+
+def _execute(args: argparse.Namespace, progress: Progress) -> Result:
+    spec = StudySpec(
+        backend=args.backend,
+        subjects=args.subjects,
+        optimizers=tuple(args.optimizer),
+        minutes=args.minutes,
+        seed=args.seed,
+        workers=args.workers,
+        out_dir=args.out,
+        executor=args.executor,
+    )
+    return run_study(spec, progress)
+
+
+def _cell(value: float | None, fmt: str) -> str:
+    return "n/a" if value is None else format(value, fmt)
+
+
+def summarize(study: Result) -> str:
+    header = (
+        f"{'optimizer':<10} {'|p error| mean +- sd':>21} {'median':>7} "
+        f"{'reduction reached/possible %':>29} {'tau s mean +- sd':>17} {'wall s':>7}"
+    )
+    lines = [
+        f"study: {study['subjects']} subjects on {study['backend']}, {study['minutes']:g} min, "
+        f"seed {study['seed']}",
+        header,
+    ]
+    for name, r in study["results"].items():
+        lines.append(
+            f"{name:<10} "
+            f"{_cell(r['p_error_mean'], '.3f'):>12} +- {_cell(r['p_error_sd'], '.3f'):<5} "
+            f"{_cell(r['p_error_median'], '.3f'):>7} "
+            f"{_cell(r['reduction_final_mean'], '.1f'):>18} / {_cell(r['reduction_optimal_mean'], '.1f'):<8} "
+            f"{_cell(r['tau_mean'], '.1f'):>9} +- {_cell(r['tau_sd'], '.1f'):<4} "
+            f"{r['wall_s']:>7.1f}"
+        )
+    lines.append(f"records in {study['out_dir']}")
+    return "\n".join(lines)
+
+
+STUDY = Command(
+    name="study",
+    help="many seeded sessions in parallel, summarised like the seed's Table II",
+    add_arguments=_arguments,
+    execute=_execute,
+    summarize=summarize,
+)

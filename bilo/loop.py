@@ -1,0 +1,180 @@
+"""The loops that drive a backend breath by breath: online optimization and fixed protocols.
+
+Time in the records is the backend's clock relative to the loop's start. A loop ends at the first
+breath that would end after `t_end_s`; that breath is not part of the session.
+"""
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bilo.backend import Backend, Mode
+from bilo.optimizers.base import Optimizer
+from bilo.progress import Progress
+from bilo.records import RecordWriter
+from bilo.sensor import FloatArray
+
+
+def _compact(values: FloatArray) -> float | list[float]:
+    """A one-parameter setting as a number, a multi-parameter one as a list."""
+    return float(values[0]) if values.size == 1 else [float(v) for v in values]
+
+
+@dataclass(frozen=True)
+class OptimizationResult:
+    """How an online optimization went.
+
+    Attributes:
+        start: the recommendation before the first breath.
+        final: the recommendation after the last breath (the seed's p_k at t_end).
+        breaths: breaths measured.
+        steps: updates of the recommendation.
+        simulated_s: time covered by the breaths (s).
+        wall_s: wall-clock time the loop took (s).
+    """
+
+    start: FloatArray
+    final: FloatArray
+    breaths: int
+    steps: int
+    simulated_s: float
+    wall_s: float
+
+
+def optimize(
+    optimizer: Optimizer,
+    backend: Backend,
+    t_end_s: float,
+    writer: RecordWriter,
+    progress: Progress | None = None,
+) -> OptimizationResult:
+    """Run `optimizer` against `backend` until `t_end_s`, recording every breath to `writer`."""
+    wall0 = time.perf_counter()
+    names = optimizer.parameters
+    start = optimizer.recommendation.copy()
+    empty_decision = dict.fromkeys(optimizer.decision_keys)
+    if progress:
+        progress.start(optimizer.name, t_end_s / 60.0, "min")
+    t0: float | None = None
+    t_rel = 0.0
+    first = True
+    while True:
+        setting = optimizer.ask()
+        named = dict(zip(names, (float(v) for v in setting), strict=True))
+        if first:
+            backend.set_mode(Mode.POWERED, named)
+            first = False
+        else:
+            backend.apply(named)
+        breath = backend.next_breath()
+        if t0 is None:
+            t0 = breath.t_s - breath.h_s
+        if breath.t_s - t0 > t_end_s:
+            break
+        t_rel = breath.t_s - t0
+        decision = optimizer.tell(setting, breath.h_s, breath.y)
+        record: dict[str, Any] = {
+            "i": writer.count + 1,
+            "t_s": t_rel,
+            "h_s": breath.h_s,
+            "y": breath.y,
+            "p_i": _compact(setting),
+            **optimizer.state(),
+            "p_k": _compact(optimizer.recommendation),
+            "evaluated": decision is not None,
+            **empty_decision,
+            **(decision or {}),
+        }
+        writer.append(record)
+        if progress:
+            best = " ".join(f"{v:.3f}" for v in optimizer.recommendation)
+            progress.update(t_rel / 60.0, f"p_k={best} steps={optimizer.steps}")
+    return OptimizationResult(
+        start=start,
+        final=optimizer.recommendation.copy(),
+        breaths=writer.count,
+        steps=optimizer.steps,
+        simulated_s=t_rel,
+        wall_s=time.perf_counter() - wall0,
+    )
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One block of a fixed protocol.
+
+    Attributes:
+        mode: standing, unpowered or powered.
+        duration_s: how long it lasts (s).
+        setting: the powered setting (None unless powered).
+    """
+
+    mode: Mode
+    duration_s: float
+    setting: dict[str, float] | None = None
+
+    @property
+    def label(self) -> str:
+        if self.setting is None:
+            return self.mode.value
+        return self.mode.value + " " + " ".join(f"{k}={v:g}" for k, v in self.setting.items())
+
+
+@dataclass(frozen=True)
+class ProtocolData:
+    """The breaths of a protocol, each tagged with the condition in effect while it was taken.
+
+    Attributes:
+        t_s, h_s, y: breath end times (from the protocol's start), intervals and measurements.
+        condition: index into the schedule of each breath's condition.
+        ends_s: when each condition actually ended (at the first breath ending past its nominal
+            end, so no breath straddles two conditions).
+    """
+
+    t_s: FloatArray
+    h_s: FloatArray
+    y: FloatArray
+    condition: np.ndarray
+    ends_s: FloatArray
+
+
+def run_protocol(
+    backend: Backend,
+    schedule: Sequence[Condition],
+    writer: RecordWriter,
+    progress: Progress | None = None,
+) -> ProtocolData:
+    """Walk `backend` through `schedule`, recording every breath to `writer`."""
+    total = sum(c.duration_s for c in schedule)
+    if progress:
+        progress.start("protocol", total / 60.0, "min")
+    t, h, y, cond, ends = [], [], [], [], []
+    t0: float | None = None
+    nominal_end = 0.0
+    now = 0.0
+    for index, condition in enumerate(schedule):
+        backend.set_mode(condition.mode, condition.setting)
+        nominal_end += condition.duration_s
+        while now < nominal_end:
+            breath = backend.next_breath()
+            if t0 is None:
+                t0 = breath.t_s - breath.h_s
+            now = breath.t_s - t0
+            t.append(now)
+            h.append(breath.h_s)
+            y.append(breath.y)
+            cond.append(index)
+            writer.append(
+                {"i": writer.count + 1, "t_s": now, "h_s": breath.h_s, "y": breath.y,
+                 "condition": index, "label": condition.label}
+            )
+            if progress:
+                progress.update(now / 60.0, condition.label)
+        ends.append(now)
+    return ProtocolData(
+        t_s=np.asarray(t), h_s=np.asarray(h), y=np.asarray(y),
+        condition=np.asarray(cond, dtype=int), ends_s=np.asarray(ends),
+    )

@@ -1,0 +1,1 @@
+"""Optimizers behind one breath-level ask/tell interface (`base.Optimizer`)."""

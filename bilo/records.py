@@ -1,0 +1,82 @@
+"""Run records: nothing a run measured is ever lost.
+
+A run's folder holds ``config.json`` (written before the first breath), ``breaths.jsonl`` (one
+JSON object per breath, appended and flushed as each breath arrives, so a crash or a kill keeps
+every breath up to the last one), and ``summary.json`` (written atomically at the end).
+"""
+
+import json
+import os
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any, TextIO
+
+from bilo.errors import ConfigError, RunError
+
+CONFIG = "config.json"
+BREATHS = "breaths.jsonl"
+SUMMARY = "summary.json"
+
+
+def prepare_dir(path: Path) -> Path:
+    """Create a fresh run folder; an existing folder with records in it is refused."""
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise ConfigError(f"out dir {str(path)!r} already exists and is not empty; choose another")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"cannot create out dir {str(path)!r}: {exc}") from exc
+    return path
+
+
+def write_json(path: Path, obj: Mapping[str, Any]) -> None:
+    """Write a JSON file atomically (a reader never sees half a file)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+class RecordWriter:
+    """Appends one JSON line per record to a file and flushes it at once.
+
+    Args:
+        path: the JSON-lines file (created, or appended to).
+        fsync: also force each line to disk (survives power loss, not just a crash; slower).
+    """
+
+    def __init__(self, path: Path, *, fsync: bool = False) -> None:
+        self.path = path
+        self._fsync = fsync
+        self._file: TextIO = path.open("a", encoding="utf-8")
+        self.count = 0
+
+    def append(self, record: Mapping[str, Any]) -> None:
+        self._file.write(json.dumps(record, allow_nan=False) + "\n")
+        self._file.flush()
+        if self._fsync:
+            os.fsync(self._file.fileno())
+        self.count += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "RecordWriter":
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def read_records(path: Path) -> Iterator[dict[str, Any]]:
+    """The records of a JSON-lines file; a final line cut short by a crash is skipped."""
+    with path.open(encoding="utf-8") as handle:
+        for line in handle:
+            if not line.endswith("\n"):
+                return
+            yield json.loads(line)

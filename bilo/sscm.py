@@ -1,0 +1,189 @@
+r"""Steady-state cost mapping (SSCM), the seed's ground truth (Sec. IV-A, eq. 14).
+
+Protocol: stand 4 min, walk unpowered 6 min, then nine powered conditions of 6 min each at
+p in {0.13, 0.21, 0.28, 0.36, 0.43, 0.51, 0.58}; the 1st, 5th and 9th are always p = 0.58 (they
+check for learning and fatigue), the other six settings come in random order. Each condition is
+summarised by the mean of its last 3 minutes of breaths; a cubic fitted to the net powered means
+gives the landscape, its minimum on the mapped range the ground-truth optimum.
+
+The subject's tau and :math:`\bar y_1` (eq. 14) minimise
+:math:`\sum_i (\hat y_i - \bar y_i)^2` over the powered conditions, where :math:`\bar y` follows
+eq. 1 driven by each breath's condition mean, from a free first value :math:`\bar y_1`.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import least_squares
+
+from bilo.backend import Mode
+from bilo.errors import ConfigError
+from bilo.loop import Condition, ProtocolData
+from bilo.sensor import FloatArray, propagate
+
+SETTINGS = (0.13, 0.21, 0.28, 0.36, 0.43, 0.51, 0.58)
+MAPPED_RANGE = (SETTINGS[0], SETTINGS[-1])
+REPEATED = 0.58
+REPEAT_POSITIONS = (0, 4, 8)
+STANDING_S = 240.0
+UNPOWERED_S = 360.0
+POWERED_S = 360.0
+AVERAGE_S = 180.0
+TAU_BOUNDS_S = (1.0, 600.0)
+
+
+def powered_order(rng: np.random.Generator) -> list[float]:
+    """The nine powered settings in the seed's order: 0.58 first, fifth and ninth, the rest shuffled."""
+    others = [p for p in SETTINGS if p != REPEATED]
+    shuffled = iter(rng.permutation(others).tolist())
+    return [REPEATED if k in REPEAT_POSITIONS else float(next(shuffled)) for k in range(9)]
+
+
+def schedule(
+    rng: np.random.Generator,
+    *,
+    standing_s: float = STANDING_S,
+    unpowered_s: float = UNPOWERED_S,
+    powered_s: float = POWERED_S,
+) -> list[Condition]:
+    """The full SSCM protocol: standing, unpowered, nine powered conditions."""
+    return [
+        Condition(Mode.STANDING, standing_s),
+        Condition(Mode.UNPOWERED, unpowered_s),
+        *(Condition(Mode.POWERED, powered_s, {"onset": p}) for p in powered_order(rng)),
+    ]
+
+
+def condition_means(data: ProtocolData, window_s: float = AVERAGE_S) -> FloatArray:
+    """Mean measurement over the last `window_s` of each condition (one value per condition)."""
+    means = np.empty(data.ends_s.size)
+    for index, end in enumerate(data.ends_s):
+        mask = (data.condition == index) & (data.t_s > end - window_s)
+        if not mask.any():
+            raise ConfigError(f"condition {index} has no breaths in its last {window_s:g} s")
+        means[index] = data.y[mask].mean()
+    return means
+
+
+def fit_cubic(p: ArrayLike, x_bar: ArrayLike) -> FloatArray:
+    """Least-squares cubic through the condition means; coefficients highest power first."""
+    coefficients: FloatArray = np.polyfit(np.asarray(p, float), np.asarray(x_bar, float), 3)
+    return coefficients
+
+
+def minimum(poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_RANGE[1]) -> float:
+    """Where the polynomial is least on [low, high] (an interior stationary point or an end)."""
+    poly = np.asarray(poly, dtype=float)
+    roots = np.roots(np.polyder(poly)) if poly.size > 1 else np.array([])
+    real = roots[np.abs(roots.imag) < 1e-12].real
+    candidates = np.concatenate([[low, high], real[(real > low) & (real < high)]])
+    return float(candidates[np.argmin(np.polyval(poly, candidates))])
+
+
+def depth_fraction(poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_RANGE[1]) -> float:
+    """(max - min) / max of the fitted curve on [low, high]."""
+    grid = np.linspace(low, high, 1001)
+    values = np.polyval(np.asarray(poly, float), grid)
+    return float((values.max() - values.min()) / values.max())
+
+
+@dataclass(frozen=True)
+class TauFit:
+    """Eq. 14's estimates: the time constant (s) and the first breath's model value (W/kg)."""
+
+    tau_s: float
+    y1: float
+
+
+def fit_tau(
+    h_s: ArrayLike, y: ArrayLike, x_bar: ArrayLike, tau0_s: float = 42.0
+) -> TauFit:
+    """Fit tau and y_bar_1 of eq. 1 to breaths `y` driven by per-breath steady costs `x_bar`.
+
+    Bounded least squares (scipy's trust-region reflective) with tau in [1, 600] s and
+    y_bar_1 > 0, started at `tau0_s` and at the first breath's steady state.
+    """
+    h = np.asarray(h_s, dtype=float)
+    y = np.asarray(y, dtype=float)
+    x = np.asarray(x_bar, dtype=float)
+    if not (h.shape == y.shape == x.shape) or y.size < 3:
+        raise ConfigError("fit_tau needs h_s, y and x_bar of equal length >= 3")
+    h_max = float(h[1:].max())
+    lo = max(TAU_BOUNDS_S[0], h_max)
+
+    def residual(theta: FloatArray) -> FloatArray:
+        out: FloatArray = propagate(x, h, theta[0], theta[1]) - y
+        return out
+
+    start = np.array([np.clip(tau0_s, lo, TAU_BOUNDS_S[1]), max(x[0], 1e-6)])
+    solution = least_squares(
+        residual, start, bounds=([lo, 1e-9], [TAU_BOUNDS_S[1], np.inf]), method="trf"
+    )
+    return TauFit(tau_s=float(solution.x[0]), y1=float(solution.x[1]))
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """The seed's SSCM results for one subject.
+
+    Attributes:
+        settings: the powered settings in protocol order.
+        x_bar: net condition means of the powered conditions (W/kg), in protocol order.
+        poly: the cubic through them (highest power first).
+        p_optimum: its minimum on the mapped range.
+        depth_fraction: (max - min) / max of the cubic on the mapped range.
+        tau_s: eq. 14's time constant.
+        standing_w_per_kg: gross standing mean.
+        unpowered_w_per_kg: net unpowered mean.
+    """
+
+    settings: list[float]
+    x_bar: list[float]
+    poly: list[float]
+    p_optimum: float
+    depth_fraction: float
+    tau_s: float
+    standing_w_per_kg: float
+    unpowered_w_per_kg: float
+
+
+TAU_CONDITIONS = ("powered", "all")
+
+
+def analyse(
+    data: ProtocolData,
+    plan: Sequence[Condition],
+    tau_conditions: str = "powered",
+) -> Analysis:
+    """Condition means, cubic ground truth, its optimum, and the subject's tau.
+
+    `tau_conditions` chooses the breaths of the tau fit: ``"powered"`` is the seed's choice;
+    ``"all"`` adds standing and unpowered walking, whose large step carries most of what the
+    protocol knows about tau (at SNR 4 the powered conditions alone leave tau uncertain by tens
+    of percent).
+    """
+    if tau_conditions not in TAU_CONDITIONS:
+        raise ConfigError(f"tau_conditions must be one of {TAU_CONDITIONS} (got {tau_conditions!r})")
+    means = condition_means(data)
+    modes = [c.mode for c in plan]
+    if modes[:2] != [Mode.STANDING, Mode.UNPOWERED] or Mode.POWERED not in modes[2:3]:
+        raise ConfigError("the SSCM analysis needs standing, unpowered, then powered conditions")
+    standing = float(means[0])
+    powered = [k for k, c in enumerate(plan) if c.mode is Mode.POWERED]
+    settings = [float(plan[k].setting["onset"]) for k in powered]  # type: ignore[index]
+    x_net = means[powered] - standing
+    poly = fit_cubic(settings, x_net)
+    used = data.condition >= (powered[0] if tau_conditions == "powered" else 0)
+    tau = fit_tau(data.h_s[used], data.y[used], means[data.condition[used]])
+    return Analysis(
+        settings=settings,
+        x_bar=[float(v) for v in x_net],
+        poly=[float(v) for v in poly],
+        p_optimum=minimum(poly),
+        depth_fraction=depth_fraction(poly),
+        tau_s=tau.tau_s,
+        standing_w_per_kg=standing,
+        unpowered_w_per_kg=float(means[1] - standing),
+    )

@@ -1,0 +1,160 @@
+"""Studies: many seeded sessions (subjects x optimizers) in parallel, summarised like Table II.
+
+Every run of a study is exactly the `bilo run` of the same subject and seed, and its records are
+kept under the study's folder, so any study row can be inspected or re-run alone. Runs are
+independent, so they spread over local processes; the order of results never depends on which
+worker finished first.
+"""
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bilo import plugins, records
+from bilo.errors import ConfigError
+from bilo.progress import Progress
+from bilo.session import RunSpec, run
+from bilo.validation import check_int, check_range
+
+EXECUTORS = ("local",)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A study: which subjects, optimizers and backend, and how to spread the work.
+
+    Attributes:
+        backend: backend name.
+        subjects: number of subjects (0 ... subjects - 1).
+        optimizers: optimizer names; each runs on every subject with the same seed.
+        minutes: session length.
+        seed: the seed of every run (runs differ by subject).
+        workers: local processes (default: the machine's cores).
+        out_dir: the study's folder; None makes one under ``bilo-runs/``.
+        executor: how runs are spread: ``local`` processes.
+    """
+
+    backend: str = "analytic"
+    subjects: int = 8
+    optimizers: tuple[str, ...] = ("koller",)
+    minutes: float = 50.0
+    seed: int = 0
+    workers: int | None = None
+    out_dir: Path | None = None
+    executor: str = "local"
+
+    def __post_init__(self) -> None:
+        check_int("subjects", self.subjects, 1, 100_000)
+        check_range("minutes", self.minutes, 0, 24 * 60, low_open=True)
+        if self.workers is not None:
+            check_int("workers", self.workers, 1, 1024)
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"executor must be one of {EXECUTORS} (got {self.executor!r})")
+        for name in self.optimizers:
+            plugins.load(plugins.OPTIMIZERS, name)
+
+
+def _default_dir(spec: StudySpec) -> Path:
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    base = Path("bilo-runs") / f"{stamp}-study-{spec.backend}-n{spec.subjects}-seed{spec.seed}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def _run_quietly(spec: RunSpec) -> dict[str, Any]:
+    return run(spec, progress=None)
+
+
+def _map(
+    specs: Sequence[RunSpec], workers: int, on_done: Callable[[int], None]
+) -> list[dict[str, Any]]:
+    """Run every spec, in worker processes when there is more than one worker."""
+    results: list[dict[str, Any] | None] = [None] * len(specs)
+    if workers == 1:
+        for index, spec in enumerate(specs):
+            results[index] = _run_quietly(spec)
+            on_done(index + 1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_run_quietly, spec): k for k, spec in enumerate(specs)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                results[futures[future]] = future.result()
+                on_done(done)
+    return [r for r in results if r is not None]
+
+
+def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """Table II's figures over a list of run summaries."""
+
+    def values(key: str) -> np.ndarray:
+        return np.array([r[key] for r in per_run if r.get(key) is not None], dtype=float)
+
+    def mean(key: str) -> float | None:
+        v = values(key)
+        return float(v.mean()) if v.size else None
+
+    def sd(key: str) -> float | None:
+        v = values(key)
+        return float(v.std(ddof=1)) if v.size > 1 else None
+
+    errors = values("p_error")
+    return {
+        "p_error_mean": mean("p_error"),
+        "p_error_sd": sd("p_error"),
+        "p_error_median": float(np.median(errors)) if errors.size else None,
+        "reduction_optimal_mean": mean("reduction_optimal_pct"),
+        "reduction_final_mean": mean("reduction_final_pct"),
+        "tau_mean": mean("tau_s"),
+        "tau_sd": sd("tau_s"),
+    }
+
+
+def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, Any]:
+    """Run the study, write ``study.json`` in its folder, and return that object."""
+    out_dir = records.prepare_dir(spec.out_dir or _default_dir(spec))
+    workers = spec.workers or os.cpu_count() or 1
+    results: dict[str, Any] = {}
+    per_run: list[dict[str, Any]] = []
+    for name in spec.optimizers:
+        specs = [
+            replace(
+                RunSpec(
+                    backend=spec.backend,
+                    subject=subject,
+                    optimizer=name,
+                    minutes=spec.minutes,
+                    seed=spec.seed,
+                ),
+                out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
+            )
+            for subject in range(spec.subjects)
+        ]
+        if progress:
+            progress.start(f"study {name}", len(specs), "runs")
+        wall0 = time.perf_counter()
+        runs = _map(specs, min(workers, len(specs)), lambda n: progress.update(n) if progress else None)
+        results[name] = {**aggregate(runs), "wall_s": time.perf_counter() - wall0}
+        per_run.extend(runs)
+    study = {
+        "subjects": spec.subjects,
+        "backend": spec.backend,
+        "minutes": spec.minutes,
+        "seed": spec.seed,
+        "optimizers": list(spec.optimizers),
+        "workers": workers,
+        "results": results,
+        "per_run": per_run,
+        "out_dir": str(out_dir),
+    }
+    records.write_json(out_dir / "study.json", study)
+    return study
