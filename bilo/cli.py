@@ -34,7 +34,9 @@ def _load_commands() -> list[Command]:
         obj = plugins.load(plugins.COMMANDS, name)
         command = obj if isinstance(obj, Command) else obj()
         if not isinstance(command, Command):
-            raise RunError(f"entry point {name!r} in {plugins.COMMANDS} is not a bilo.command.Command")
+            raise RunError(
+                f"entry point {name!r} in {plugins.COMMANDS} is not a bilo.command.Command"
+            )
         commands.append(command)
     return commands
 

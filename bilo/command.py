@@ -24,7 +24,8 @@ class Command:
         help: one line for ``bilo --help``.
         add_arguments: adds the command's own options to its parser.
         execute: runs it with the parsed arguments and a progress reporter on stderr; returns the
-            JSON object of `interface.md`. Raises `ConfigError` for bad input, `RunError` on failure.
+            JSON object of `interface.md`. Raises `ConfigError` for bad input, `RunError`
+            on failure.
         summarize: turns that object into a short human-readable text.
     """
 

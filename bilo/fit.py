@@ -64,9 +64,7 @@ class Fit:
         return int(self.theta.size - 2)
 
 
-def fit_polynomial(
-    h_s: ArrayLike, p: ArrayLike, y: ArrayLike, tau_s: float, order: int
-) -> Fit:
+def fit_polynomial(h_s: ArrayLike, p: ArrayLike, y: ArrayLike, tau_s: float, order: int) -> Fit:
     """Fit the order-`order` model through the sensor dynamics to measured breaths `y`."""
     y = np.asarray(y, dtype=float)
     a_matrix = design_matrix(h_s, p, tau_s, order)

@@ -7,15 +7,18 @@ breath that would end after `t_end_s`; that breath is not part of the session.
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from bilo.backend import Backend, Mode
+from bilo.errors import RunError
 from bilo.optimizers.base import Optimizer
 from bilo.progress import Progress
 from bilo.records import RecordWriter
 from bilo.sensor import FloatArray
+
+# Fields the loop writes itself; an optimizer's state or decision must not reuse them.
+_LOOP_KEYS = frozenset({"breath", "t_s", "h_s", "y", "p_i", "evaluated"})
 
 
 def _compact(values: FloatArray) -> float | list[float]:
@@ -76,19 +79,26 @@ def optimize(
             break
         t_rel = breath.t_s - t0
         decision = optimizer.tell(setting, breath.h_s, breath.y)
-        record: dict[str, Any] = {
-            "i": writer.count + 1,
-            "t_s": t_rel,
-            "h_s": breath.h_s,
-            "y": breath.y,
-            "p_i": _compact(setting),
-            **optimizer.state(),
-            "p_k": _compact(optimizer.recommendation),
-            "evaluated": decision is not None,
-            **empty_decision,
-            **(decision or {}),
-        }
-        writer.append(record)
+        state = optimizer.state()
+        clash = (set(state) | set(empty_decision)) & _LOOP_KEYS
+        if clash:
+            raise RunError(
+                f"optimizer {optimizer.name!r} reports state under reserved names {clash}"
+            )
+        writer.append(
+            {
+                "breath": writer.count + 1,
+                "t_s": t_rel,
+                "h_s": breath.h_s,
+                "y": breath.y,
+                "p_i": _compact(setting),
+                **state,
+                "p_k": _compact(optimizer.recommendation),
+                "evaluated": decision is not None,
+                **empty_decision,
+                **(decision or {}),
+            }
+        )
         if progress:
             best = " ".join(f"{v:.3f}" for v in optimizer.recommendation)
             progress.update(t_rel / 60.0, f"p_k={best} steps={optimizer.steps}")
@@ -168,13 +178,22 @@ def run_protocol(
             y.append(breath.y)
             cond.append(index)
             writer.append(
-                {"i": writer.count + 1, "t_s": now, "h_s": breath.h_s, "y": breath.y,
-                 "condition": index, "label": condition.label}
+                {
+                    "breath": writer.count + 1,
+                    "t_s": now,
+                    "h_s": breath.h_s,
+                    "y": breath.y,
+                    "condition": index,
+                    "label": condition.label,
+                }
             )
             if progress:
                 progress.update(now / 60.0, condition.label)
         ends.append(now)
     return ProtocolData(
-        t_s=np.asarray(t), h_s=np.asarray(h), y=np.asarray(y),
-        condition=np.asarray(cond, dtype=int), ends_s=np.asarray(ends),
+        t_s=np.asarray(t),
+        h_s=np.asarray(h),
+        y=np.asarray(y),
+        condition=np.asarray(cond, dtype=int),
+        ends_s=np.asarray(ends),
     )

@@ -2,7 +2,7 @@
 
 Groups:
 - ``bilo.backends``: a callable ``create(request: BackendRequest) -> Backend``;
-- ``bilo.optimizers``: a callable ``create(settings: Mapping[str, object] | None, space) -> Optimizer``;
+- ``bilo.optimizers``: a callable ``create(request: OptimizerRequest) -> Optimizer``;
 - ``bilo.commands``: a `bilo.command.Command` (or a zero-argument callable returning one).
 
 This is how the command line reaches the simulation without bilo/ importing sim/, and how a lab
@@ -25,7 +25,7 @@ def available(group: str) -> list[str]:
 
 
 def load(group: str, name: str) -> Any:
-    """Load the object registered as `name` in `group`, or raise `ConfigError` listing the choices."""
+    """Load the object registered as `name` in `group`; `ConfigError` lists the choices."""
     matches: list[EntryPoint] = [ep for ep in entry_points(group=group) if ep.name == name]
     if not matches:
         kind = group.rsplit(".", 1)[-1].rstrip("s")

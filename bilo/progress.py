@@ -12,7 +12,9 @@ from typing import TextIO
 class Progress:
     """Reports progress of a task measured in arbitrary units (simulated seconds, runs)."""
 
-    def __init__(self, stream: TextIO | None = None, *, enabled: bool = True, width: int = 30) -> None:
+    def __init__(
+        self, stream: TextIO | None = None, *, enabled: bool = True, width: int = 30
+    ) -> None:
         self._stream = stream if stream is not None else sys.stderr
         self._enabled = enabled
         self._width = width
@@ -55,7 +57,7 @@ class Progress:
             self._stream.flush()
 
     def _line(self, fraction: float, done: float, detail: str) -> str:
-        filled = int(round(fraction * self._width))
+        filled = round(fraction * self._width)
         bar = "#" * filled + "-" * (self._width - filled)
         amount = f"{done:.1f}/{self._total:.1f} {self._unit}".rstrip()
         text = f"{self._label} [{bar}] {fraction * 100:5.1f}% {amount}"

@@ -170,4 +170,3 @@ def _summary(
         "out_dir": str(out),
     }
     return summary
-

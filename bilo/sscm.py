@@ -35,7 +35,10 @@ TAU_BOUNDS_S = (1.0, 600.0)
 
 
 def powered_order(rng: np.random.Generator) -> list[float]:
-    """The nine powered settings in the seed's order: 0.58 first, fifth and ninth, the rest shuffled."""
+    """The nine powered settings in the seed's order.
+
+    0.58 comes first, fifth and ninth; the other six settings are shuffled by `rng`.
+    """
     others = [p for p in SETTINGS if p != REPEATED]
     shuffled = iter(rng.permutation(others).tolist())
     return [REPEATED if k in REPEAT_POSITIONS else float(next(shuffled)) for k in range(9)]
@@ -82,7 +85,9 @@ def minimum(poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_
     return float(candidates[np.argmin(np.polyval(poly, candidates))])
 
 
-def depth_fraction(poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_RANGE[1]) -> float:
+def depth_fraction(
+    poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_RANGE[1]
+) -> float:
     """(max - min) / max of the fitted curve on [low, high]."""
     grid = np.linspace(low, high, 1001)
     values = np.polyval(np.asarray(poly, float), grid)
@@ -97,9 +102,7 @@ class TauFit:
     y1: float
 
 
-def fit_tau(
-    h_s: ArrayLike, y: ArrayLike, x_bar: ArrayLike, tau0_s: float = 42.0
-) -> TauFit:
+def fit_tau(h_s: ArrayLike, y: ArrayLike, x_bar: ArrayLike, tau0_s: float = 42.0) -> TauFit:
     """Fit tau and y_bar_1 of eq. 1 to breaths `y` driven by per-breath steady costs `x_bar`.
 
     Bounded least squares (scipy's trust-region reflective) with tau in [1, 600] s and
@@ -165,7 +168,9 @@ def analyse(
     of percent).
     """
     if tau_conditions not in TAU_CONDITIONS:
-        raise ConfigError(f"tau_conditions must be one of {TAU_CONDITIONS} (got {tau_conditions!r})")
+        raise ConfigError(
+            f"tau_conditions must be one of {TAU_CONDITIONS} (got {tau_conditions!r})"
+        )
     means = condition_means(data)
     modes = [c.mode for c in plan]
     if modes[:2] != [Mode.STANDING, Mode.UNPOWERED] or Mode.POWERED not in modes[2:3]:

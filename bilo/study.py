@@ -142,7 +142,9 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         if progress:
             progress.start(f"study {name}", len(specs), "runs")
         wall0 = time.perf_counter()
-        runs = _map(specs, min(workers, len(specs)), lambda n: progress.update(n) if progress else None)
+        runs = _map(
+            specs, min(workers, len(specs)), lambda n: progress.update(n) if progress else None
+        )
         results[name] = {**aggregate(runs), "wall_s": time.perf_counter() - wall0}
         per_run.extend(runs)
     study = {

@@ -26,7 +26,9 @@ def check_range(
     too_low = low is not None and (value <= low if low_open else value < low)
     too_high = high is not None and (value >= high if high_open else value > high)
     if too_low or too_high:
-        raise ConfigError(f"{name} must be in {_describe(low, high, low_open, high_open)} (got {value})")
+        raise ConfigError(
+            f"{name} must be in {_describe(low, high, low_open, high_open)} (got {value})"
+        )
     return float(value)
 
 
@@ -35,7 +37,9 @@ def check_int(name: str, value: int, low: int | None = None, high: int | None = 
     if isinstance(value, bool) or not isinstance(value, int):
         raise ConfigError(f"{name} must be an integer (got {value!r})")
     if (low is not None and value < low) or (high is not None and value > high):
-        raise ConfigError(f"{name} must be an integer in {_describe(low, high, False, False)} (got {value})")
+        raise ConfigError(
+            f"{name} must be an integer in {_describe(low, high, False, False)} (got {value})"
+        )
     return value
 
 

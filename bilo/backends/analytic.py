@@ -125,7 +125,9 @@ class AnalyticBackend(Backend):
     ) -> None:
         self._subject = subject
         self._truth = subject.truth()
-        self._breathing = breathing or BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd)
+        self._breathing = breathing or BreathSettings(
+            tau_s=subject.tau_s, noise_sd=subject.noise_sd
+        )
         self._rng = rng
         self._sensor: BreathSensor | None = None
         self._gross = 0.0
@@ -156,7 +158,9 @@ class AnalyticBackend(Backend):
 
 def _onset(setting: Setting) -> float:
     if set(setting) != {"onset"}:
-        raise ConfigError(f"the analytic backend takes the parameter 'onset' only (got {sorted(setting)})")
+        raise ConfigError(
+            f"the analytic backend takes the parameter 'onset' only (got {sorted(setting)})"
+        )
     # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating point.
     lo, hi = MAPPED_RANGE
     return check_range("onset", setting["onset"], lo - 1e-9, hi + 1e-9)

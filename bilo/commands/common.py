@@ -18,7 +18,11 @@ def add_backend(parser: argparse.ArgumentParser, default: str = "sim") -> None:
 
 def add_out(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--out", type=Path, default=None, metavar="DIR", help="folder for the records (new or empty)"
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="folder for the records (new or empty)",
     )
 
 

@@ -32,8 +32,9 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     with make_backend(spec) as backend:
         if args.exact:
             return {**exact(backend), "out_dir": None}
-        out_dir = prepare_dir(args.out or default_out_dir(spec).with_name(
-            default_out_dir(spec).name + "-sscm"))
+        out_dir = prepare_dir(
+            args.out or default_out_dir(spec).with_name(default_out_dir(spec).name + "-sscm")
+        )
         result = sscm_day(
             backend,
             schedule_rng(args.seed, args.subject),
@@ -52,14 +53,18 @@ def summarize(r: Result) -> str:
     pairs = ", ".join(f"{p:.2f}: {x:.2f}" for p, x in zip(r["settings"], r["x_bar"], strict=True))
     lines = [
         f"SSCM of subject {r['subject']}" + (" (exact, noise-free)" if r["tau_s"] is None else ""),
-        f"  standing {r['standing_w_per_kg']:.2f} W/kg gross; unpowered {r['unpowered_w_per_kg']:.2f} W/kg net",
+        f"  standing {r['standing_w_per_kg']:.2f} W/kg gross; "
+        f"unpowered {r['unpowered_w_per_kg']:.2f} W/kg net",
         f"  net cost by onset (W/kg): {pairs}",
         f"  cubic optimum p = {format_p(r['p_optimum'])}; depth {100 * r['depth_fraction']:.1f}%",
     ]
     if r["tau_s"] is not None:
         true_tau = r.get("tau_true_s")
         known = f" (true {true_tau:.1f} s)" if true_tau else ""
-        lines.append(f"  fitted tau {r['tau_s']:.1f} s{known}; true optimum {format_p(r.get('p_optimum_true'))}")
+        lines.append(
+            f"  fitted tau {r['tau_s']:.1f} s{known}; "
+            f"true optimum {format_p(r.get('p_optimum_true'))}"
+        )
     if r.get("out_dir"):
         lines.append(f"  records in {r['out_dir']}")
     return "\n".join(lines)

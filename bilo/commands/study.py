@@ -17,7 +17,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=["koller"],
         metavar="NAME",
-        help=f"optimizers to compare (installed: {', '.join(plugins.available(plugins.OPTIMIZERS))})",
+        help="optimizers to compare (installed: "
+        + ", ".join(plugins.available(plugins.OPTIMIZERS))
+        + ")",
     )
     parser.add_argument("--minutes", type=float, default=50.0, help="session length (default 50)")
     parser.add_argument(
@@ -60,7 +62,8 @@ def summarize(study: Result) -> str:
             f"{name:<10} "
             f"{_cell(r['p_error_mean'], '.3f'):>12} +- {_cell(r['p_error_sd'], '.3f'):<5} "
             f"{_cell(r['p_error_median'], '.3f'):>7} "
-            f"{_cell(r['reduction_final_mean'], '.1f'):>18} / {_cell(r['reduction_optimal_mean'], '.1f'):<8} "
+            f"{_cell(r['reduction_final_mean'], '.1f'):>18} / "
+            f"{_cell(r['reduction_optimal_mean'], '.1f'):<8} "
             f"{_cell(r['tau_mean'], '.1f'):>9} +- {_cell(r['tau_sd'], '.1f'):<4} "
             f"{r['wall_s']:>7.1f}"
         )

@@ -103,12 +103,12 @@ def exploration_sign(i: int, f: int, n_f: int, n_next: int) -> int:
 
 def window_end(n1: int, delta: float, f: int, n_f: int) -> int:
     """Eq. 3: the breath count n_{f+1} = n1 (1 + delta f) + n_f at which the next test is due."""
-    return n_f + int(round(n1 * (1.0 + delta * f)))
+    return n_f + round(n1 * (1.0 + delta * f))
 
 
 def step_size(k: int, alpha0: float, a0: float, gamma: float) -> float:
     """Eq. 13: alpha_k = alpha0 A0 / (A0 + k^gamma)."""
-    return alpha0 * a0 / (a0 + k**gamma)
+    return alpha0 * a0 / (a0 + float(k) ** gamma)
 
 
 def linear_model_weight(fit0: Fit, fit1: Fit) -> float:

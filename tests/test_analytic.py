@@ -1,0 +1,96 @@
+import numpy as np
+import pytest
+
+from bilo.backend import BackendRequest, Mode
+from bilo.backends.analytic import MAPPED_RANGE, AnalyticBackend, AnalyticSubject, create
+from bilo.breath import BreathSettings
+from bilo.errors import ConfigError
+from bilo.sensor import propagate
+
+GRID = np.linspace(*MAPPED_RANGE, 451)
+
+
+def test_subjects_are_stable_and_distinct():
+    assert AnalyticSubject.draw(3) == AnalyticSubject.draw(3)
+    assert AnalyticSubject.draw(3).p_optimum != AnalyticSubject.draw(4).p_optimum
+
+
+@pytest.mark.parametrize("index", range(0, 300, 7))
+def test_landscape_has_one_interior_minimum_of_the_drawn_depth(index):
+    s = AnalyticSubject.draw(index)
+    x = s.net_cost(GRID)
+    k = int(np.argmin(x))
+    assert 0.2 <= GRID[k] <= 0.5 and abs(GRID[k] - s.p_optimum) <= 0.001
+    assert np.all(np.diff(x[: k + 1]) < 0) and np.all(np.diff(x[k:]) > 0)
+    assert x.max() - s.net_cost([s.p_optimum])[0] == pytest.approx(s.depth_w_per_kg, rel=1e-9)
+    assert x.max() == pytest.approx(s.x_max_w_per_kg, rel=1e-9)
+    assert s.truth().possible_reduction_pct() == pytest.approx(
+        100 * s.depth_w_per_kg / s.x_max_w_per_kg, rel=1e-6
+    )
+
+
+def test_population_matches_the_seed_spread():
+    subjects = [AnalyticSubject.draw(i) for i in range(1000)]
+    depth = np.array([s.depth_w_per_kg for s in subjects])
+    fraction = np.array([s.depth_w_per_kg / s.x_max_w_per_kg for s in subjects])
+    tau = np.array([s.tau_s for s in subjects])
+    assert depth.mean() == pytest.approx(0.80, abs=0.03)
+    assert fraction.mean() == pytest.approx(0.196, abs=0.006)
+    assert tau.mean() == pytest.approx(47.8, abs=1.5)
+    assert tau.std() == pytest.approx(12.4, abs=1.5)
+    assert np.mean([s.snr for s in subjects]) == pytest.approx(4.0, abs=0.1)
+
+
+def test_breath_timing_and_noise():
+    s = AnalyticSubject.draw(0)
+    backend = create(BackendRequest(subject=0, seed=11))
+    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    breaths = [backend.next_breath() for _ in range(4000)]
+    h = np.array([b.h_s for b in breaths])
+    assert 60.0 / h.mean() == pytest.approx(19.0, rel=0.03)
+    assert h.std() / h.mean() == pytest.approx(0.25, abs=0.03)
+    y = np.array([b.y for b in breaths])
+    truth = s.truth().gross(Mode.POWERED, 0.3)
+    assert y.mean() == pytest.approx(truth, abs=0.05)
+    assert y.std() == pytest.approx(s.noise_sd, rel=0.05)
+    gross_unpowered = s.standing_w_per_kg + s.unpowered_net_w_per_kg
+    assert gross_unpowered / s.noise_sd == pytest.approx(s.snr, rel=1e-12)
+
+
+def test_measurements_follow_eq1_through_a_change_of_condition():
+    s = AnalyticSubject.draw(2)
+    backend = AnalyticBackend(s, np.random.default_rng(0), BreathSettings(s.tau_s, noise_sd=0.0))
+    backend.set_mode(Mode.STANDING)
+    first = backend.next_breath()
+    backend.set_mode(Mode.UNPOWERED)
+    rest = [backend.next_breath() for _ in range(60)]
+    h = np.array([first.h_s] + [b.h_s for b in rest])
+    x = np.full(h.size, s.standing_w_per_kg + s.unpowered_net_w_per_kg)
+    expected = propagate(x, h, s.tau_s, y1=s.standing_w_per_kg)
+    np.testing.assert_allclose([first.y] + [b.y for b in rest], expected, rtol=1e-12)
+
+
+def test_same_seed_same_breaths():
+    def breaths(seed):
+        b = create(BackendRequest(subject=1, seed=seed))
+        b.set_mode(Mode.POWERED, {"onset": 0.25})
+        return [b.next_breath() for _ in range(50)]
+
+    assert breaths(5) == breaths(5)
+    assert breaths(5) != breaths(6)
+
+
+def test_bad_use_is_refused():
+    backend = create(BackendRequest(subject=0))
+    with pytest.raises(ConfigError, match="set a mode"):
+        backend.next_breath()
+    with pytest.raises(ConfigError, match=r"onset must be in"):
+        backend.apply({"onset": 0.7})
+    with pytest.raises(ConfigError, match="'onset' only"):
+        backend.apply({"onset": 0.3, "pressure": 500.0})
+    with pytest.raises(ConfigError, match="needs a setting"):
+        backend.set_mode(Mode.POWERED)
+    with pytest.raises(ConfigError, match="no options"):
+        create(BackendRequest(options={"port": "/dev/ttyUSB0"}))
+    with pytest.raises(ConfigError, match="subject"):
+        AnalyticSubject.draw(-1)

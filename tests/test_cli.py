@@ -1,0 +1,270 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bilo import records
+from bilo.cli import main
+
+BILO = str(Path(sys.executable).with_name("bilo"))
+RUN_KEYS = {
+    "backend",
+    "subject",
+    "optimizer",
+    "minutes",
+    "seed",
+    "p_start",
+    "p_final",
+    "p_optimum",
+    "p_error",
+    "breaths",
+    "steps",
+    "wall_s",
+    "realtime_factor",
+    "out_dir",
+}
+TIMING = {"wall_s", "realtime_factor", "out_dir"}
+
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1, "exactly one JSON object on stdout"
+    return json.loads(out)
+
+
+def test_run_json_has_the_interface_keys(tmp_path, capsys):
+    r = _json(
+        capsys, ["run", "--backend", "analytic", "--json", "--quiet", "--out", str(tmp_path / "r")]
+    )
+    assert set(r) >= RUN_KEYS
+    assert r["backend"] == "analytic" and r["optimizer"] == "koller" and r["minutes"] == 50
+    assert r["p_error"] == pytest.approx(abs(r["p_final"] - r["p_optimum"]))
+    assert 0.21 <= r["p_start"] <= 0.50 and 0.21 <= r["p_final"] <= 0.50
+    summary = json.loads((tmp_path / "r" / records.SUMMARY).read_text())
+    assert summary == r
+    assert len(list(records.read_records(tmp_path / "r" / records.BREATHS))) == r["breaths"]
+
+
+def test_same_seed_same_json_bit_for_bit(tmp_path, capsys):
+    def run(seed, name):
+        argv = [
+            "run",
+            "--backend",
+            "analytic",
+            "--subject",
+            "3",
+            "--seed",
+            str(seed),
+            "--json",
+            "--quiet",
+            "--out",
+            str(tmp_path / name),
+        ]
+        return _json(capsys, argv)
+
+    a, b, c = run(7, "a"), run(7, "b"), run(8, "c")
+    strip = lambda r: json.dumps({k: v for k, v in r.items() if k not in TIMING})  # noqa: E731
+    assert strip(a) == strip(b)
+    assert strip(a) != strip(c)
+    assert (tmp_path / "a" / records.BREATHS).read_bytes() == (
+        tmp_path / "b" / records.BREATHS
+    ).read_bytes()
+
+
+def test_human_summary(tmp_path, capsys):
+    assert main(["run", "--backend", "analytic", "--quiet", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "true optimum" in out and "reduction reached" in out and str(tmp_path / "r") in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "--backend", "analytic", "--minutes", "-1"], "minutes must be in (0, 1440]"),
+        (["run", "--backend", "analytic", "--start", "0.9"], "start must be in [0.21, 0.5]"),
+        (["run", "--backend", "nope"], "unknown backend 'nope' (choose from: analytic"),
+        (["run", "--backend", "analytic", "--optimizer", "nope"], "unknown optimizer 'nope'"),
+        (
+            ["run", "--backend", "analytic", "--subject", "-2"],
+            "subject must be an integer in [0, inf)",
+        ),
+        (["run", "--minutes", "soon"], "invalid float value: 'soon'"),
+        (["study", "--backend", "analytic", "--subjects", "0"], "subjects must be an integer"),
+        (["walkies"], "invalid choice: 'walkies'"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, message):
+    proc = subprocess.run(
+        [BILO, *argv, "--out", str(tmp_path / "x")] if argv[0] != "walkies" else [BILO, *argv],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and message in proc.stderr
+
+
+def test_fifty_minute_run_under_two_seconds(tmp_path):
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [
+            BILO,
+            "run",
+            "--backend",
+            "analytic",
+            "--minutes",
+            "50",
+            "--json",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    wall = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["breaths"] > 800
+    assert "%" in proc.stderr, "a progress bar on stderr"
+    assert wall < 2.0
+
+
+def test_killed_run_keeps_every_breath(tmp_path):
+    out = tmp_path / "long"
+    argv = [
+        BILO,
+        "run",
+        "--backend",
+        "analytic",
+        "--minutes",
+        "1440",
+        "--seed",
+        "4",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    path = out / records.BREATHS
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if path.exists() and path.stat().st_size > 100_000:
+            break
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    lines = path.read_text().splitlines(keepends=True)
+    kept = list(records.read_records(path))
+    assert len(kept) >= len(lines) - 1 > 200
+    assert [r["breath"] for r in kept] == list(range(1, len(kept) + 1))
+    # The breaths kept are exactly those of an uninterrupted run with the same seed.
+    full = tmp_path / "full"
+    subprocess.run([*argv[:-1], str(full)], check=True, stdout=subprocess.DEVNULL)
+    again = list(records.read_records(full / records.BREATHS))
+    assert not (out / records.SUMMARY).exists() and (full / records.SUMMARY).exists()
+    assert again[: len(kept)] == kept
+
+
+def test_sscm_command(tmp_path, capsys):
+    r = _json(
+        capsys,
+        [
+            "sscm",
+            "--backend",
+            "analytic",
+            "--subject",
+            "2",
+            "--json",
+            "--quiet",
+            "--out",
+            str(tmp_path / "s"),
+        ],
+    )
+    keys = {
+        "subject",
+        "settings",
+        "x_bar",
+        "poly",
+        "p_optimum",
+        "depth_fraction",
+        "tau_s",
+        "standing_w_per_kg",
+        "unpowered_w_per_kg",
+    }
+    assert keys <= set(r)
+    assert len(r["settings"]) == 9 and r["settings"][0] == 0.58 and r["tau_s"] > 0
+    exact = _json(capsys, ["sscm", "--backend", "analytic", "--subject", "2", "--exact", "--json"])
+    assert exact["tau_s"] is None and exact["settings"] == [
+        0.13,
+        0.21,
+        0.28,
+        0.36,
+        0.43,
+        0.51,
+        0.58,
+    ]
+    assert min(exact["x_grid"]) == pytest.approx(min(exact["x_bar"] + exact["x_grid"]))
+    assert 0.10 < exact["depth_fraction"] < 0.30
+    assert abs(r["p_optimum"] - exact["p_optimum"]) < 0.15
+
+
+def test_study_is_the_same_whatever_the_workers(tmp_path, capsys):
+    def study(workers, name):
+        return _json(
+            capsys,
+            [
+                "study",
+                "--backend",
+                "analytic",
+                "--subjects",
+                "6",
+                "--minutes",
+                "20",
+                "--workers",
+                str(workers),
+                "--json",
+                "--quiet",
+                "--out",
+                str(tmp_path / name),
+            ],
+        )
+
+    one, two = study(1, "one"), study(2, "two")
+    keys = {
+        "p_error_mean",
+        "p_error_sd",
+        "p_error_median",
+        "reduction_optimal_mean",
+        "reduction_final_mean",
+        "tau_mean",
+        "tau_sd",
+        "wall_s",
+    }
+    assert keys <= set(one["results"]["koller"])
+    assert [r["subject"] for r in one["per_run"]] == list(range(6))
+    strip = lambda runs: [{k: v for k, v in r.items() if k not in TIMING} for r in runs]  # noqa: E731
+    assert strip(one["per_run"]) == strip(two["per_run"])
+    single = _json(
+        capsys,
+        [
+            "run",
+            "--backend",
+            "analytic",
+            "--subject",
+            "4",
+            "--minutes",
+            "20",
+            "--json",
+            "--quiet",
+            "--out",
+            str(tmp_path / "single"),
+        ],
+    )
+    assert strip([single]) == strip([one["per_run"][4]])
+    assert (tmp_path / "one" / "study.json").exists()
