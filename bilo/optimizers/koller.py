@@ -14,6 +14,7 @@ Units: :math:`p` is a fraction of the stride and :math:`\lambda_1` is in W/kg pe
 :math:`\alpha_0 = 0.05\ (\mathrm{W\,kg^{-1}})^{-1}` (`../shared/spec/algorithm.md` Sec. 5).
 """
 
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -108,7 +109,7 @@ def window_end(n1: int, delta: float, f: int, n_f: int) -> int:
 
 def step_size(k: int, alpha0: float, a0: float, gamma: float) -> float:
     """Eq. 13: alpha_k = alpha0 A0 / (A0 + k^gamma)."""
-    return alpha0 * a0 / (a0 + float(k) ** gamma)
+    return alpha0 * a0 / (a0 + math.pow(k, gamma))
 
 
 def linear_model_weight(fit0: Fit, fit1: Fit) -> float:
