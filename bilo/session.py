@@ -119,10 +119,10 @@ def make_optimizer(spec: RunSpec, backend: Backend, start: float) -> Optimizer:
 
 def run(spec: RunSpec, progress: Progress | None = None) -> dict[str, Any]:
     """Run one session, writing its records, and return the summary of `interface.md`."""
-    out_dir = records.prepare_dir(spec.out_dir or default_out_dir(spec))
     start = start_setting(spec)
     with make_backend(spec) as backend:
         optimizer = make_optimizer(spec, backend, start)
+        out_dir = records.prepare_dir(spec.out_dir or default_out_dir(spec))
         config = {
             "bilo_version": __version__,
             "python": platform.python_version(),

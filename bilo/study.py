@@ -8,9 +8,9 @@ worker finished first.
 
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -19,8 +19,9 @@ import numpy as np
 
 from bilo import plugins, records
 from bilo.errors import ConfigError
+from bilo.optimizers.base import OptimizerRequest
 from bilo.progress import Progress
-from bilo.session import RunSpec, run
+from bilo.session import LITERATURE_TAU_S, PARAMETERS, RunSpec, run
 from bilo.validation import check_int, check_range
 
 EXECUTORS = ("local",)
@@ -39,6 +40,7 @@ class StudySpec:
         workers: local processes (default: the machine's cores).
         out_dir: the study's folder; None makes one under ``bilo-runs/``.
         executor: how runs are spread: ``local`` processes.
+        optimizer_options: overrides of the optimizers' settings, the same for every run.
     """
 
     backend: str = "analytic"
@@ -49,6 +51,7 @@ class StudySpec:
     workers: int | None = None
     out_dir: Path | None = None
     executor: str = "local"
+    optimizer_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         check_int("subjects", self.subjects, 1, 100_000)
@@ -57,8 +60,11 @@ class StudySpec:
             check_int("workers", self.workers, 1, 1024)
         if self.executor not in EXECUTORS:
             raise ConfigError(f"executor must be one of {EXECUTORS} (got {self.executor!r})")
+        # Fail before any worker starts: each optimizer is built once with the study's options.
         for name in self.optimizers:
-            plugins.load(plugins.OPTIMIZERS, name)
+            plugins.load(plugins.OPTIMIZERS, name)(
+                OptimizerRequest(PARAMETERS, (0.35,), LITERATURE_TAU_S, self.optimizer_options)
+            )
 
 
 def _default_dir(spec: StudySpec) -> Path:
@@ -127,15 +133,14 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
     per_run: list[dict[str, Any]] = []
     for name in spec.optimizers:
         specs = [
-            replace(
-                RunSpec(
-                    backend=spec.backend,
-                    subject=subject,
-                    optimizer=name,
-                    minutes=spec.minutes,
-                    seed=spec.seed,
-                ),
+            RunSpec(
+                backend=spec.backend,
+                subject=subject,
+                optimizer=name,
+                minutes=spec.minutes,
+                seed=spec.seed,
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
+                optimizer_options=spec.optimizer_options,
             )
             for subject in range(spec.subjects)
         ]
@@ -153,6 +158,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         "minutes": spec.minutes,
         "seed": spec.seed,
         "optimizers": list(spec.optimizers),
+        "optimizer_options": dict(spec.optimizer_options),
         "workers": workers,
         "results": results,
         "per_run": per_run,

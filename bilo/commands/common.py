@@ -4,6 +4,7 @@ import argparse
 from pathlib import Path
 
 from bilo import plugins
+from bilo.errors import ConfigError
 
 
 def add_backend(parser: argparse.ArgumentParser, default: str = "sim") -> None:
@@ -24,6 +25,33 @@ def add_out(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="folder for the records (new or empty)",
     )
+
+
+def add_optimizer_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--opt",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override an optimizer setting, e.g. --opt c=0.1 --opt n1=60 (repeatable)",
+    )
+
+
+def parse_options(pairs: list[str]) -> dict[str, float | int]:
+    """``["c=0.1", "n1=60"]`` as ``{"c": 0.1, "n1": 60}``; integers stay integers."""
+    options: dict[str, float | int] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--opt takes KEY=VALUE (got {pair!r})")
+        try:
+            options[key] = int(text)
+        except ValueError:
+            try:
+                options[key] = float(text)
+            except ValueError:
+                raise ConfigError(f"--opt {key} needs a number (got {text!r})") from None
+    return options
 
 
 def format_p(value: float | None) -> str:

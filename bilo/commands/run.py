@@ -4,7 +4,14 @@ import argparse
 
 from bilo import plugins
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_out, format_p
+from bilo.commands.common import (
+    add_backend,
+    add_optimizer_options,
+    add_out,
+    format_p,
+    parse_options,
+)
+from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
 from bilo.session import RunSpec, run
 
@@ -17,7 +24,13 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         default="koller",
         help=f"optimizer (installed: {', '.join(plugins.available(plugins.OPTIMIZERS))})",
     )
-    parser.add_argument("--minutes", type=float, default=50.0, help="session length (default 50)")
+    default_minutes = KollerSettings().t_end_min
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        default=default_minutes,
+        help=f"session length (default {default_minutes:g}, the seed's t_end)",
+    )
     parser.add_argument(
         "--start", type=float, default=None, metavar="P", help="initial onset (default: random)"
     )
@@ -28,6 +41,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="tau of the optimizer's sensor model (default: the subject's, else 42 s)",
     )
+    add_optimizer_options(parser)
     add_out(parser)
 
 
@@ -41,6 +55,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         start=args.start,
         tau_s=args.tau,
         out_dir=args.out,
+        optimizer_options=parse_options(args.opt),
     )
     return run(spec, progress)
 

@@ -4,7 +4,8 @@ import argparse
 
 from bilo import plugins
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_out
+from bilo.commands.common import add_backend, add_optimizer_options, add_out, parse_options
+from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
 from bilo.study import EXECUTORS, StudySpec, run_study
 
@@ -21,11 +22,18 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         + ", ".join(plugins.available(plugins.OPTIMIZERS))
         + ")",
     )
-    parser.add_argument("--minutes", type=float, default=50.0, help="session length (default 50)")
+    default_minutes = KollerSettings().t_end_min
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        default=default_minutes,
+        help=f"session length (default {default_minutes:g}, the seed's t_end)",
+    )
     parser.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: all cores)"
     )
     parser.add_argument("--executor", choices=EXECUTORS, default="local", help="where runs execute")
+    add_optimizer_options(parser)
     add_out(parser)
 
 
@@ -39,6 +47,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         workers=args.workers,
         out_dir=args.out,
         executor=args.executor,
+        optimizer_options=parse_options(args.opt),
     )
     return run_study(spec, progress)
 

@@ -37,7 +37,7 @@ class KollerSettings:
     """Table I of the seed, every value a field, validated on construction.
 
     Attributes:
-        t_end_min: session length (min); the loop stops there.
+        t_end_min: session length (min); the default of `bilo run --minutes`.
         c: perturbation about p_k (fraction of stride).
         n1: breaths of the first evaluation window about each p_k.
         delta: window growth after each failed confidence test (eq. 3).
@@ -76,6 +76,12 @@ class KollerSettings:
         check_range("p_max", self.p_max, *BOARD_RANGE)
         if self.p_min >= self.p_max:
             raise ConfigError(f"p_min must be < p_max (got {self.p_min} >= {self.p_max})")
+        low, high = BOARD_RANGE
+        if self.p_min - self.c < low or self.p_max + self.c > high:
+            raise ConfigError(
+                f"c must keep p_min - c and p_max + c within the board's [{low}, {high}] "
+                f"(got c={self.c} with bounds [{self.p_min}, {self.p_max}])"
+            )
         check_range("tau_s", self.tau_s, 0, None, low_open=True)
 
     @classmethod
