@@ -8,6 +8,7 @@ logs go to stderr; bad arguments exit 2 with a one-line reason; a failed run exi
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -76,6 +77,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except RunError as exc:
         print(f"bilo {command.name}: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:  # a bug or an unforeseen failure: still one clear line, exit 1
+        if os.environ.get("BILO_TRACEBACK"):
+            raise
+        print(
+            f"bilo {command.name}: failed: {type(exc).__name__}: {exc} "
+            "(set BILO_TRACEBACK=1 for the traceback)",
+            file=sys.stderr,
+        )
         return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"bilo {command.name}: interrupted; records written so far are kept", file=sys.stderr)

@@ -8,6 +8,7 @@ every breath up to the last one), and ``summary.json`` (written atomically at th
 import json
 import os
 from collections.abc import Iterator, Mapping
+from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO
@@ -17,6 +18,20 @@ from bilo.errors import ConfigError, RunError
 CONFIG = "config.json"
 BREATHS = "breaths.jsonl"
 SUMMARY = "summary.json"
+
+
+RUNS_ROOT = Path("bilo-runs")
+
+
+def default_dir(label: str) -> Path:
+    """``bilo-runs/<UTC time>-<label>``, with a numeric suffix if that folder exists already."""
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    base = RUNS_ROOT / f"{stamp}-{label}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
 
 
 def prepare_dir(path: Path) -> Path:

@@ -8,7 +8,6 @@ the same as `bilo run --subject 3 --seed 7`, whatever the number of workers.
 import platform
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -68,15 +67,9 @@ class RunSpec:
             check_range("start", self.start, bounds.p_min, bounds.p_max)
 
 
-def default_out_dir(spec: RunSpec) -> Path:
-    """``bilo-runs/<UTC time>-<backend>-s<subject>-seed<seed>``, unique within this folder."""
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    base = Path("bilo-runs") / f"{stamp}-{spec.backend}-s{spec.subject}-seed{spec.seed}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+def run_label(spec: RunSpec, kind: str = "run") -> str:
+    """The default folder name of a session: what it is, where, who and which seed."""
+    return f"{kind}-{spec.backend}-s{spec.subject}-seed{spec.seed}"
 
 
 def start_setting(spec: RunSpec) -> float:
@@ -122,7 +115,7 @@ def run(spec: RunSpec, progress: Progress | None = None) -> dict[str, Any]:
     start = start_setting(spec)
     with make_backend(spec) as backend:
         optimizer = make_optimizer(spec, backend, start)
-        out_dir = records.prepare_dir(spec.out_dir or default_out_dir(spec))
+        out_dir = records.prepare_dir(spec.out_dir or records.default_dir(run_label(spec)))
         config = {
             "bilo_version": __version__,
             "python": platform.python_version(),

@@ -11,7 +11,6 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -67,16 +66,6 @@ class StudySpec:
             )
 
 
-def _default_dir(spec: StudySpec) -> Path:
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    base = Path("bilo-runs") / f"{stamp}-study-{spec.backend}-n{spec.subjects}-seed{spec.seed}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
-
-
 def _run_quietly(spec: RunSpec) -> dict[str, Any]:
     return run(spec, progress=None)
 
@@ -127,7 +116,10 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
 
 def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, Any]:
     """Run the study, write ``study.json`` in its folder, and return that object."""
-    out_dir = records.prepare_dir(spec.out_dir or _default_dir(spec))
+    out_dir = records.prepare_dir(
+        spec.out_dir
+        or records.default_dir(f"study-{spec.backend}-n{spec.subjects}-seed{spec.seed}")
+    )
     workers = spec.workers or os.cpu_count() or 1
     results: dict[str, Any] = {}
     per_run: list[dict[str, Any]] = []

@@ -6,8 +6,8 @@ from bilo.command import Command, Result
 from bilo.commands.common import add_backend, add_out, format_p
 from bilo.mapping import exact, schedule_rng, sscm_day
 from bilo.progress import Progress
-from bilo.records import prepare_dir
-from bilo.session import RunSpec, default_out_dir, make_backend
+from bilo.records import default_dir, prepare_dir
+from bilo.session import RunSpec, make_backend, run_label
 from bilo.sscm import TAU_CONDITIONS
 
 
@@ -32,9 +32,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     with make_backend(spec) as backend:
         if args.exact:
             return {**exact(backend), "out_dir": None}
-        out_dir = prepare_dir(
-            args.out or default_out_dir(spec).with_name(default_out_dir(spec).name + "-sscm")
-        )
+        out_dir = prepare_dir(args.out or default_dir(run_label(spec, "sscm")))
         result = sscm_day(
             backend,
             schedule_rng(args.seed, args.subject),
