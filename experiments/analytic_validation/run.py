@@ -9,8 +9,8 @@ steps the runs took, and how often the confidence test never passed.
 
 import argparse
 import json
-from collections import Counter
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
