@@ -5,6 +5,7 @@ from pathlib import Path
 
 from bilo import plugins
 from bilo.errors import ConfigError
+from bilo.optimizers.koller import KollerSettings
 
 
 def add_backend(parser: argparse.ArgumentParser, default: str = "sim") -> None:
@@ -24,6 +25,25 @@ def add_out(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="DIR",
         help="folder for the records (new or empty)",
+    )
+
+
+def add_optimizer(parser: argparse.ArgumentParser, *, several: bool = False) -> None:
+    """`--optimizer NAME` (or several names to compare) and `--minutes`, the session length."""
+    installed = ", ".join(plugins.available(plugins.OPTIMIZERS))
+    parser.add_argument(
+        "--optimizer",
+        nargs="+" if several else None,
+        default=["koller"] if several else "koller",
+        metavar="NAME",
+        help=f"optimizer{'s to compare' if several else ''} (installed: {installed})",
+    )
+    default_minutes = KollerSettings().t_end_min
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        default=default_minutes,
+        help=f"session length (default {default_minutes:g}, the seed's t_end)",
     )
 
 

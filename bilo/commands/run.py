@@ -2,16 +2,15 @@
 
 import argparse
 
-from bilo import plugins
 from bilo.command import Command, Result
 from bilo.commands.common import (
     add_backend,
+    add_optimizer,
     add_optimizer_options,
     add_out,
     format_p,
     parse_options,
 )
-from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
 from bilo.session import RunSpec, run
 
@@ -19,18 +18,7 @@ from bilo.session import RunSpec, run
 def _arguments(parser: argparse.ArgumentParser) -> None:
     add_backend(parser)
     parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
-    parser.add_argument(
-        "--optimizer",
-        default="koller",
-        help=f"optimizer (installed: {', '.join(plugins.available(plugins.OPTIMIZERS))})",
-    )
-    default_minutes = KollerSettings().t_end_min
-    parser.add_argument(
-        "--minutes",
-        type=float,
-        default=default_minutes,
-        help=f"session length (default {default_minutes:g}, the seed's t_end)",
-    )
+    add_optimizer(parser)
     parser.add_argument(
         "--start", type=float, default=None, metavar="P", help="initial onset (default: random)"
     )

@@ -2,10 +2,14 @@
 
 import argparse
 
-from bilo import plugins
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_optimizer_options, add_out, parse_options
-from bilo.optimizers.koller import KollerSettings
+from bilo.commands.common import (
+    add_backend,
+    add_optimizer,
+    add_optimizer_options,
+    add_out,
+    parse_options,
+)
 from bilo.progress import Progress
 from bilo.study import EXECUTORS, StudySpec, run_study
 
@@ -13,22 +17,7 @@ from bilo.study import EXECUTORS, StudySpec, run_study
 def _arguments(parser: argparse.ArgumentParser) -> None:
     add_backend(parser)
     parser.add_argument("--subjects", type=int, default=8, help="subjects 0..N-1 (default 8)")
-    parser.add_argument(
-        "--optimizer",
-        nargs="+",
-        default=["koller"],
-        metavar="NAME",
-        help="optimizers to compare (installed: "
-        + ", ".join(plugins.available(plugins.OPTIMIZERS))
-        + ")",
-    )
-    default_minutes = KollerSettings().t_end_min
-    parser.add_argument(
-        "--minutes",
-        type=float,
-        default=default_minutes,
-        help=f"session length (default {default_minutes:g}, the seed's t_end)",
-    )
+    add_optimizer(parser, several=True)
     parser.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: all cores)"
     )
