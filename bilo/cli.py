@@ -92,7 +92,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     finally:
         progress.finish()
-    if args.json:
+    if command.streams_output:
+        sys.stderr.write(command.summarize(result).rstrip("\n") + "\n")
+    elif args.json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
     else:
         sys.stdout.write(command.summarize(result).rstrip("\n") + "\n")

@@ -27,6 +27,9 @@ class Command:
             JSON object of `interface.md`. Raises `ConfigError` for bad input, `RunError`
             on failure.
         summarize: turns that object into a short human-readable text.
+        streams_output: the command writes its own stdout while it runs (e.g. a service that
+            announces where to connect); the CLI then prints neither the returned object nor
+            its summary on stdout, and the human summary goes to stderr.
     """
 
     name: str
@@ -34,3 +37,4 @@ class Command:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     execute: Callable[[argparse.Namespace, Progress], Result]
     summarize: Callable[[Result], str]
+    streams_output: bool = False
