@@ -9,6 +9,7 @@ import enum
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,14 +33,17 @@ class Breath:
     """One breath as the metabolic cart reports it.
 
     Attributes:
-        t_s: time at the end of the breath (s, the backend's clock, from 0 at creation).
+        t_s: time at the end of the breath (s, the backend's clock).
         h_s: time since the previous breath (s).
         y: measured metabolic power (W/kg, gross).
+        resumed: the first breath after an interruption (a rig fault that unpowered the
+            device): what came before it no longer describes the subject's state.
     """
 
     t_s: float
     h_s: float
     y: float
+    resumed: bool = False
 
 
 @dataclass(frozen=True)
@@ -103,11 +107,14 @@ class BackendRequest:
         subject: subject number.
         seed: entropy for this backend's random streams (noise, breath timing).
         options: backend-specific options (e.g. a hardware port), by name.
+        record_dir: the run's folder, for a backend that keeps records of its own (the rig's
+            link log); None when the caller keeps none.
     """
 
     subject: int = 0
     seed: int | tuple[int, ...] = 0
     options: Mapping[str, Any] = field(default_factory=dict)
+    record_dir: Path | None = None
 
 
 class Backend(ABC):
@@ -119,12 +126,18 @@ class Backend(ABC):
         """The subject in the loop."""
 
     @abstractmethod
-    def set_mode(self, mode: Mode, setting: Setting | None = None) -> None:
-        """Switch the condition (standing, walking unpowered, walking powered at `setting`)."""
+    def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
+        """Switch the condition (standing, walking unpowered, walking powered at `setting`).
+
+        Returns the powered setting actually in effect, as `apply` does (None unless powered).
+        """
 
     @abstractmethod
-    def apply(self, setting: Setting) -> None:
-        """Change the powered setting; it takes effect from now on."""
+    def apply(self, setting: Setting) -> Setting:
+        """Change the powered setting; it takes effect from now on.
+
+        Returns the setting actually in effect (a rig may clamp or round what it was asked).
+        """
 
     @abstractmethod
     def next_breath(self) -> Breath:

@@ -18,7 +18,7 @@ from bilo.records import RecordWriter
 from bilo.sensor import FloatArray
 
 # Fields the loop writes itself; an optimizer's state or decision must not reuse them.
-_LOOP_KEYS = frozenset({"breath", "t_s", "h_s", "y", "p_i", "evaluated"})
+_LOOP_KEYS = frozenset({"breath", "t_s", "t_backend_s", "h_s", "y", "p_i", "resumed", "evaluated"})
 
 
 def _compact(values: FloatArray) -> float | list[float]:
@@ -35,7 +35,7 @@ class OptimizationResult:
         final: the recommendation after the last breath (the seed's p_k at t_end).
         breaths: breaths measured.
         steps: updates of the recommendation.
-        simulated_s: time covered by the breaths (s).
+        simulated_s: session time covered by this call (s).
         wall_s: wall-clock time the loop took (s).
     """
 
@@ -47,14 +47,45 @@ class OptimizationResult:
     wall_s: float
 
 
+@dataclass(frozen=True)
+class Resume:
+    """Where an interrupted session stopped, from its records.
+
+    Attributes:
+        last_t_s: session time of the last recorded breath.
+        last_backend_t_s: the backend's clock at that breath.
+        origin_backend_s: the backend's clock when the session began.
+    """
+
+    last_t_s: float
+    last_backend_t_s: float
+    origin_backend_s: float
+
+    def session_origin(self, breath_start_s: float) -> float:
+        """The backend time of the session's start, for the first breath after resuming.
+
+        A backend whose clock went on (a rig's cart) keeps the session's origin, so the gap
+        counts as session time; one whose clock restarted (a new simulation) is placed right
+        after the last recorded breath.
+        """
+        if breath_start_s >= self.last_backend_t_s:
+            return self.origin_backend_s
+        return breath_start_s - self.last_t_s
+
+
 def optimize(
     optimizer: Optimizer,
     backend: Backend,
     t_end_s: float,
     writer: RecordWriter,
     progress: Progress | None = None,
+    resume: Resume | None = None,
 ) -> OptimizationResult:
-    """Run `optimizer` against `backend` until `t_end_s`, recording every breath to `writer`."""
+    """Run `optimizer` against `backend` until `t_end_s`, recording every breath to `writer`.
+
+    With `resume`, the optimizer has been rebuilt from the records up to `resume.last_t_s`; the
+    session goes on from there and its first new breath counts as after an interruption.
+    """
     wall0 = time.perf_counter()
     names = optimizer.parameters
     start = optimizer.recommendation.copy()
@@ -62,22 +93,27 @@ def optimize(
     if progress:
         progress.start(optimizer.name, t_end_s / 60.0, "min")
     t0: float | None = None
-    t_rel = 0.0
+    t_begin = t_rel = 0.0 if resume is None else resume.last_t_s
     first = True
     while True:
-        setting = optimizer.ask()
-        named = dict(zip(names, (float(v) for v in setting), strict=True))
-        if first:
-            backend.set_mode(Mode.POWERED, named)
-            first = False
-        else:
-            backend.apply(named)
+        asked = optimizer.ask()
+        named = dict(zip(names, (float(v) for v in asked), strict=True))
+        applied = backend.set_mode(Mode.POWERED, named) if first else backend.apply(named)
+        first = False
+        if applied is None:
+            raise RunError(f"backend {type(backend).__name__} applied no setting in powered mode")
+        setting = np.array([applied[name] for name in names])
         breath = backend.next_breath()
+        resumed = breath.resumed
         if t0 is None:
-            t0 = breath.t_s - breath.h_s
+            began = breath.t_s - breath.h_s
+            t0 = began if resume is None else resume.session_origin(began)
+            resumed = resumed or resume is not None
         if breath.t_s - t0 > t_end_s:
             break
         t_rel = breath.t_s - t0
+        if resumed:
+            optimizer.interrupted()
         decision = optimizer.tell(setting, breath.h_s, breath.y)
         state = optimizer.state()
         clash = (set(state) | set(empty_decision)) & _LOOP_KEYS
@@ -89,9 +125,11 @@ def optimize(
             {
                 "breath": writer.count + 1,
                 "t_s": t_rel,
+                "t_backend_s": breath.t_s,
                 "h_s": breath.h_s,
                 "y": breath.y,
                 "p_i": _compact(setting),
+                "resumed": resumed,
                 **state,
                 "p_k": _compact(optimizer.recommendation),
                 "evaluated": decision is not None,
@@ -107,7 +145,7 @@ def optimize(
         final=optimizer.recommendation.copy(),
         breaths=writer.count,
         steps=optimizer.steps,
-        simulated_s=t_rel,
+        simulated_s=t_rel - t_begin,
         wall_s=time.perf_counter() - wall0,
     )
 

@@ -5,9 +5,11 @@ setting and the backend (breath timing, noise), so a study's run of subject 3 wi
 the same as `bilo run --subject 3 --seed 7`, whatever the number of workers.
 """
 
+import json
 import platform
+import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +17,8 @@ import numpy as np
 
 from bilo import __version__, plugins, records
 from bilo.backend import Backend, BackendRequest
-from bilo.loop import optimize
+from bilo.errors import ConfigError, RunError
+from bilo.loop import Resume, optimize
 from bilo.optimizers.base import Optimizer, OptimizerRequest
 from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
@@ -83,26 +86,28 @@ def start_setting(spec: RunSpec) -> float:
     return float(rng.uniform(bounds.p_min, bounds.p_max))
 
 
-def make_backend(spec: RunSpec) -> Backend:
+def make_backend(spec: RunSpec, record_dir: Path | None = None) -> Backend:
+    """The backend of a session (its random streams fixed by the seed and subject)."""
     factory = plugins.load(plugins.BACKENDS, spec.backend)
     backend: Backend = factory(
         BackendRequest(
             subject=spec.subject,
             seed=(spec.seed, spec.subject, _STREAM_BACKEND),
             options=spec.backend_options,
+            record_dir=record_dir,
         )
     )
     return backend
 
 
-def make_optimizer(spec: RunSpec, backend: Backend, start: float) -> Optimizer:
-    tau = spec.tau_s or backend.subject.tau_s or LITERATURE_TAU_S
+def make_optimizer(spec: RunSpec, start: float, tau_s: float | None) -> Optimizer:
+    """The session's optimizer; its sensor model uses `spec.tau_s`, else `tau_s`, else 42 s."""
     factory = plugins.load(plugins.OPTIMIZERS, spec.optimizer)
     optimizer: Optimizer = factory(
         OptimizerRequest(
             parameters=PARAMETERS,
             start=(start,),
-            tau_s=tau,
+            tau_s=spec.tau_s or tau_s or LITERATURE_TAU_S,
             options=spec.optimizer_options,
             seed=spec.seed,
         )
@@ -113,53 +118,124 @@ def make_optimizer(spec: RunSpec, backend: Backend, start: float) -> Optimizer:
 def run(spec: RunSpec, progress: Progress | None = None) -> dict[str, Any]:
     """Run one session, writing its records, and return the summary of `interface.md`."""
     start = start_setting(spec)
-    with make_backend(spec) as backend:
-        optimizer = make_optimizer(spec, backend, start)
-        out_dir = records.prepare_dir(spec.out_dir or records.default_dir(run_label(spec)))
-        config = {
-            "bilo_version": __version__,
-            "python": platform.python_version(),
-            "spec": {**asdict(spec), "out_dir": str(out_dir)},
-            "p_start": start,
-            "optimizer_settings": _settings_of(optimizer),
-        }
-        records.write_json(out_dir / records.CONFIG, config)
+    make_optimizer(spec, start, None)  # bad optimizer options fail before any folder exists
+    out_dir = records.prepare_dir(spec.out_dir or records.default_dir(run_label(spec)))
+    spec = replace(spec, out_dir=out_dir)
+    config = {
+        "bilo_version": __version__,
+        "python": platform.python_version(),
+        "spec": {**asdict(spec), "out_dir": str(out_dir)},
+        "p_start": start,
+    }
+    records.write_json(out_dir / records.CONFIG, config)
+    return _drive(spec, start, progress, replay=[])
+
+
+def resume(
+    out_dir: Path, backend_options: Mapping[str, Any], progress: Progress | None = None
+) -> dict[str, Any]:
+    """Continue an interrupted session from its folder.
+
+    The optimizer is rebuilt by replaying the recorded breaths through it; its state after the
+    replay must equal the state recorded with the last breath. `backend_options` override the
+    recorded ones (a rig's serial device may have a new name after reconnecting).
+    """
+    config_path = out_dir / records.CONFIG
+    if not config_path.exists():
+        raise ConfigError(f"--resume {str(out_dir)!r}: no {records.CONFIG} there")
+    if (out_dir / records.SUMMARY).exists() and json.loads(
+        (out_dir / records.SUMMARY).read_text()
+    ).get("completed"):
+        raise ConfigError(f"--resume {str(out_dir)!r}: that session is complete")
+    config = json.loads(config_path.read_text())
+    recorded = dict(config["spec"])
+    recorded["out_dir"] = out_dir
+    recorded["backend_options"] = {**recorded["backend_options"], **backend_options}
+    spec = RunSpec(**recorded)
+    rows = list(records.read_records(out_dir / records.BREATHS))
+    return _drive(spec, float(config["p_start"]), progress, replay=rows)
+
+
+def _replay(optimizer: Optimizer, rows: list[dict[str, Any]]) -> None:
+    for row in rows:
+        if row["resumed"]:
+            optimizer.interrupted()
+        optimizer.ask()
+        optimizer.tell(np.atleast_1d(np.asarray(row["p_i"], dtype=float)), row["h_s"], row["y"])
+    if rows:
+        state = optimizer.state()
+        mismatch = {k: (rows[-1].get(k), v) for k, v in state.items() if rows[-1].get(k) != v}
+        if mismatch:
+            raise RunError(f"the records do not replay to their recorded state: {mismatch}")
+
+
+def _drive(
+    spec: RunSpec, start: float, progress: Progress | None, replay: list[dict[str, Any]]
+) -> dict[str, Any]:
+    out_dir = spec.out_dir
+    assert out_dir is not None
+    wall0 = time.perf_counter()
+    with make_backend(spec, record_dir=out_dir) as backend:
+        optimizer = make_optimizer(spec, start, backend.subject.tau_s)
+        _replay(optimizer, replay)
+        point = None
+        if replay:
+            first, last = replay[0], replay[-1]
+            point = Resume(
+                last_t_s=last["t_s"],
+                last_backend_t_s=last["t_backend_s"],
+                origin_backend_s=first["t_backend_s"] - first["t_s"],
+            )
+        summary = _summary(spec, backend, optimizer, start)
         with records.RecordWriter(out_dir / records.BREATHS) as writer:
-            result = optimize(optimizer, backend, spec.minutes * 60.0, writer, progress)
-        summary = _summary(spec, backend, optimizer, result.final[0], start, out_dir)
-        summary.update(
-            breaths=result.breaths,
-            steps=result.steps,
-            wall_s=result.wall_s,
-            realtime_factor=result.simulated_s / result.wall_s if result.wall_s > 0 else None,
-        )
+            writer.count = len(replay)
+            try:
+                result = optimize(
+                    optimizer, backend, spec.minutes * 60.0, writer, progress, resume=point
+                )
+            except (RunError, KeyboardInterrupt) as exc:
+                summary.update(_outcome(backend, optimizer, writer.count, wall0, None))
+                summary.update(completed=False, stopped=str(exc) or type(exc).__name__)
+                records.write_json(out_dir / records.SUMMARY, summary)
+                raise
+    summary.update(_outcome(backend, optimizer, result.breaths, wall0, result.simulated_s))
+    summary["completed"] = True
     records.write_json(out_dir / records.SUMMARY, summary)
     return summary
 
 
-def _settings_of(optimizer: Optimizer) -> dict[str, Any]:
-    settings = getattr(optimizer, "settings", None)
-    return asdict(settings) if settings is not None else {}
-
-
-def _summary(
-    spec: RunSpec, backend: Backend, optimizer: Optimizer, final: float, start: float, out: Path
+def _outcome(
+    backend: Backend, optimizer: Optimizer, breaths: int, wall0: float, simulated_s: float | None
 ) -> dict[str, Any]:
+    """The keys of a session's summary that say how it went."""
+    wall = time.perf_counter() - wall0
+    final = float(optimizer.recommendation[0])
     truth = backend.subject.truth
-    summary: dict[str, Any] = {
+    return {
+        "p_final": final,
+        "p_error": None if truth is None else abs(final - truth.p_optimum),
+        "reduction_final_pct": None if truth is None else truth.reduction_pct(final),
+        "breaths": breaths,
+        "steps": optimizer.steps,
+        "wall_s": wall,
+        "realtime_factor": simulated_s / wall if simulated_s is not None and wall > 0 else None,
+    }
+
+
+def _summary(spec: RunSpec, backend: Backend, optimizer: Optimizer, start: float) -> dict[str, Any]:
+    """The keys of a session's summary that do not depend on how it went."""
+    truth = backend.subject.truth
+    settings = getattr(optimizer, "settings", None)
+    return {
         "backend": spec.backend,
         "subject": spec.subject,
         "optimizer": spec.optimizer,
         "minutes": spec.minutes,
         "seed": spec.seed,
         "p_start": start,
-        "p_final": float(final),
         "p_optimum": None if truth is None else truth.p_optimum,
-        "p_error": None if truth is None else abs(float(final) - truth.p_optimum),
-        "tau_s": _settings_of(optimizer).get("tau_s"),
+        "tau_s": None if settings is None else getattr(settings, "tau_s", None),
         "tau_true_s": backend.subject.tau_s,
         "reduction_optimal_pct": None if truth is None else truth.possible_reduction_pct(),
-        "reduction_final_pct": None if truth is None else truth.reduction_pct(float(final)),
-        "out_dir": str(out),
+        "out_dir": str(spec.out_dir),
     }
-    return summary

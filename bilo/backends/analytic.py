@@ -137,16 +137,21 @@ class AnalyticBackend(Backend):
     def subject(self) -> SubjectInfo:
         return self._info
 
-    def set_mode(self, mode: Mode, setting: Setting | None = None) -> None:
+    def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
         p = None if setting is None else _onset(setting)
         if mode is Mode.POWERED and p is None:
             raise ConfigError("a powered condition needs a setting with 'onset'")
+        self._enter(mode, p)
+        return setting if mode is Mode.POWERED else None
+
+    def apply(self, setting: Setting) -> Setting:
+        self._enter(Mode.POWERED, _onset(setting))
+        return setting
+
+    def _enter(self, mode: Mode, p: float | None) -> None:
         self._gross = self._truth.gross(mode, p)
         if self._sensor is None:
             self._sensor = BreathSensor(self._breathing, self._rng, y0=self._gross)
-
-    def apply(self, setting: Setting) -> None:
-        self.set_mode(Mode.POWERED, setting)
 
     def next_breath(self) -> Breath:
         if self._sensor is None:

@@ -1,6 +1,8 @@
 """`bilo run`: one online optimization session."""
 
 import argparse
+from pathlib import Path
+from typing import Any
 
 from bilo.command import Command, Result
 from bilo.commands.common import (
@@ -12,7 +14,7 @@ from bilo.commands.common import (
     parse_options,
 )
 from bilo.progress import Progress
-from bilo.session import RunSpec, run
+from bilo.session import RunSpec, resume, run
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,11 +31,68 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="tau of the optimizer's sensor model (default: the subject's, else 42 s)",
     )
+    parser.add_argument(
+        "--bounds",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        default=None,
+        help="safety bounds on p_k (default 0.21 0.50, the seed's)",
+    )
     add_optimizer_options(parser)
     add_out(parser)
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="continue the interrupted session recorded in DIR (other options but the rig's "
+        "links are taken from its records)",
+    )
+    rig = parser.add_argument_group("hardware backend (the lab rig)")
+    rig.add_argument("--port", default=None, metavar="DEVICE", help="the board's serial device")
+    rig.add_argument(
+        "--breaths",
+        default=None,
+        metavar="URL",
+        help="the cart's stream: tcp://HOST:PORT, file:PATH or a serial device",
+    )
+    rig.add_argument("--mass", type=float, default=None, metavar="KG", help="body mass (kg)")
+    rig.add_argument(
+        "--hard-limits",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        default=None,
+        help="every onset sent to the board is clamped to these (default 0.13 0.58)",
+    )
+    rig.add_argument(
+        "--breath-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="no breath for S seconds unpowers the device and pauses (default 30)",
+    )
+
+
+def _rig_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The hardware backend's options that were given on the command line."""
+    given = {
+        "port": args.port,
+        "breaths": args.breaths,
+        "mass_kg": args.mass,
+        "hard_limits": None if args.hard_limits is None else tuple(args.hard_limits),
+        "breath_timeout_s": args.breath_timeout,
+    }
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
+    if args.resume is not None:
+        return resume(args.resume, _rig_options(args), progress)
+    options = parse_options(args.opt)
+    if args.bounds is not None:
+        options.update(p_min=args.bounds[0], p_max=args.bounds[1])
     spec = RunSpec(
         backend=args.backend,
         subject=args.subject,
@@ -43,7 +102,8 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         start=args.start,
         tau_s=args.tau,
         out_dir=args.out,
-        optimizer_options=parse_options(args.opt),
+        optimizer_options=options,
+        backend_options=_rig_options(args),
     )
     return run(spec, progress)
 

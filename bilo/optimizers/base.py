@@ -63,6 +63,12 @@ class Optimizer(ABC):
         when no decision was due.
         """
 
+    def interrupted(self) -> None:  # noqa: B027 - an optimizer without windows has nothing to drop
+        """The subject's state was disturbed (e.g. a rig fault unpowered the device).
+
+        Breaths before this one must not be fitted together with those after it.
+        """
+
     @property
     @abstractmethod
     def recommendation(self) -> FloatArray:

@@ -162,6 +162,18 @@ class KollerOptimizer(Optimizer):
         sign = exploration_sign(self.i + 1, self.f, self.n_f, self.n_next)
         return as_setting(self.p_k + sign * self.settings.c)
 
+    def interrupted(self) -> None:
+        """Start a fresh evaluation about the same p_k (same k, f = 0, first window)."""
+        self.f = 0
+        self.n_f = 0
+        self.n_next = window_end(self.settings.n1, self.settings.delta, 0, 0)
+        self._drop_window()
+
+    def _drop_window(self) -> None:
+        self._h.clear()
+        self._p.clear()
+        self._y.clear()
+
     def tell(self, setting: FloatArray, h_s: float, y: float) -> dict[str, StateValue] | None:
         self._h.append(float(h_s))
         self._p.append(float(as_setting(setting)[0]))
@@ -190,9 +202,7 @@ class KollerOptimizer(Optimizer):
             self.k += 1
             self.f = 0
             self.n_f = 0
-            self._h.clear()
-            self._p.clear()
-            self._y.clear()
+            self._drop_window()
             decision["alpha"] = alpha
         else:
             self.f += 1
