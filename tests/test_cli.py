@@ -268,3 +268,46 @@ def test_study_is_the_same_whatever_the_workers(tmp_path, capsys):
     )
     assert strip([single]) == strip([one["per_run"][4]])
     assert (tmp_path / "one" / "study.json").exists()
+
+
+def _start_and_kill(argv, path, sig=signal.SIGKILL, size=100_000):
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > size):
+        time.sleep(0.01)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    return proc.returncode, out, err
+
+
+def test_killed_run_resumes_from_its_records(tmp_path):
+    out = tmp_path / "run"
+    argv = [BILO, "run", "--backend", "analytic", "--minutes", "1440", "--quiet", "--out", str(out)]
+    _start_and_kill(argv, out / records.BREATHS)
+    before = list(records.read_records(out / records.BREATHS))
+    proc = subprocess.run(
+        [BILO, "run", "--resume", str(out), "--json", "--quiet"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    after = list(records.read_records(out / records.BREATHS))
+    assert after[: len(before)] == before
+    assert [r["breath"] for r in after] == list(range(1, len(after) + 1))
+    new = after[len(before)]
+    assert new["resumed"] and new["i"] == 1 and new["t_s"] > before[-1]["t_s"]
+    assert new["k"] == before[-1]["k"] and new["p_k"] == before[-1]["p_k"]
+    assert summary["completed"] and summary["breaths"] == len(after)
+    assert after[-1]["t_s"] <= 1440 * 60 < after[-1]["t_s"] + 15
+    again = subprocess.run([BILO, "run", "--resume", str(out)], capture_output=True, text=True)
+    assert again.returncode == 2 and "complete" in again.stderr
+
+
+def test_ctrl_c_keeps_a_complete_record(tmp_path):
+    out = tmp_path / "run"
+    argv = [BILO, "run", "--backend", "analytic", "--minutes", "1440", "--quiet", "--out", str(out)]
+    code, stdout, stderr = _start_and_kill(argv, out / records.BREATHS, sig=signal.SIGINT)
+    assert code == 130 and stdout == "" and "interrupted" in stderr
+    summary = json.loads((out / records.SUMMARY).read_text())
+    kept = list(records.read_records(out / records.BREATHS))
+    assert summary["completed"] is False and summary["breaths"] == len(kept) > 200
+    assert summary["p_final"] == kept[-1]["p_k"]
