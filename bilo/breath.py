@@ -3,7 +3,9 @@
 A simulated backend knows the noise-free metabolic cost; this module turns it into what a
 metabolic cart reports breath by breath: irregular breath intervals around a mean rate, eq. 1
 dynamics with the subject's tau (`bilo.sensor`), and additive measurement noise whose SD is set
-by the signal-to-noise ratio.
+by the signal-to-noise ratio. For robustness studies the noise can be heavy-tailed, carry
+occasional outlier breaths, and breaths can go missing (the cart reports nothing; the next
+reported breath's interval spans the gap).
 
 SNR convention: SNR = (gross metabolic power of unpowered walking) / (noise SD). Breath-by-breath
 noise is roughly independent of the metabolic rate (physiology.md), so one SD per subject.
@@ -13,13 +15,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.sensor import step
 from bilo.validation import check_range
+
+NOISE_KINDS = ("gaussian", "student-t")
 
 
 @dataclass(frozen=True)
 class BreathSettings:
-    """How one simulated subject breathes.
+    """How one simulated subject breathes and how the cart measures it.
 
     Attributes:
         tau_s: the metabolic time constant (s).
@@ -28,6 +33,11 @@ class BreathSettings:
         interval_cv: coefficient of variation of the breath intervals (breath-to-breath
             irregularity; an assumption, about 0.25 for walking adults).
         min_interval_s: shortest breath (s).
+        noise: ``"gaussian"`` (default) or ``"student-t"`` (heavy tails, same SD).
+        noise_df: degrees of freedom of the Student-t noise (> 2, so that the SD exists).
+        outlier_rate: fraction of breaths with an extra error (a cough, a swallowed breath).
+        outlier_sd_factor: that extra error's SD as a multiple of `noise_sd`.
+        missing_rate: fraction of breaths the cart never reports.
     """
 
     tau_s: float
@@ -35,6 +45,11 @@ class BreathSettings:
     rate_per_min: float = 19.0
     interval_cv: float = 0.25
     min_interval_s: float = 1.0
+    noise: str = "gaussian"
+    noise_df: float = 3.0
+    outlier_rate: float = 0.0
+    outlier_sd_factor: float = 5.0
+    missing_rate: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("rate_per_min", self.rate_per_min, 4, 60)
@@ -42,6 +57,12 @@ class BreathSettings:
         check_range("min_interval_s", self.min_interval_s, 0.2, 60.0 / self.rate_per_min)
         check_range("tau_s", self.tau_s, 10, 600)
         check_range("noise_sd", self.noise_sd, 0, None)
+        if self.noise not in NOISE_KINDS:
+            raise ConfigError(f"noise must be one of {NOISE_KINDS} (got {self.noise!r})")
+        check_range("noise_df", self.noise_df, 2, 1000, low_open=True)
+        check_range("outlier_rate", self.outlier_rate, 0, 0.5)
+        check_range("outlier_sd_factor", self.outlier_sd_factor, 0, 100)
+        check_range("missing_rate", self.missing_rate, 0, 0.5)
 
     @property
     def mean_interval_s(self) -> float:
@@ -52,7 +73,8 @@ class BreathSensor:
     """The state of one subject's metabolic measurement: time, the eq. 1 state, and the noise.
 
     Call `next_interval` to learn when the next breath ends, advance the world that long, then
-    `measure` with the cost averaged over that interval.
+    `measure` with the cost averaged over that interval. Random draws that an option does not
+    need are not made, so the default Gaussian stream is the same whatever options exist.
     """
 
     def __init__(self, settings: BreathSettings, rng: np.random.Generator, y0: float) -> None:
@@ -70,8 +92,22 @@ class BreathSensor:
         h = float(self._rng.gamma(shape, s.mean_interval_s / shape))
         return max(h, s.min_interval_s)
 
-    def measure(self, h_s: float, x_mean: float) -> float:
-        """End a breath of length `h_s` with mean cost `x_mean`; returns the noisy measurement."""
-        self.y = step(self.y, x_mean, h_s, self.settings.tau_s)
+    def measure(self, h_s: float, x_mean: float) -> float | None:
+        """End a breath of length `h_s` with mean cost `x_mean`.
+
+        Returns the noisy measurement, or None if the cart misses this breath.
+        """
+        s = self.settings
+        self.y = step(self.y, x_mean, h_s, s.tau_s)
         self.t_s += h_s
-        return self.y + float(self._rng.normal(0.0, self.settings.noise_sd))
+        if s.missing_rate and self._rng.random() < s.missing_rate:
+            return None
+        if s.noise == "gaussian":
+            error = float(self._rng.normal(0.0, s.noise_sd))
+        else:
+            # A Student-t variable has variance df / (df - 2); scale it to the same SD.
+            scale = s.noise_sd * np.sqrt((s.noise_df - 2.0) / s.noise_df)
+            error = float(self._rng.standard_t(s.noise_df)) * scale
+        if s.outlier_rate and self._rng.random() < s.outlier_rate:
+            error += float(self._rng.normal(0.0, s.outlier_sd_factor * s.noise_sd))
+        return self.y + error

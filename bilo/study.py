@@ -40,6 +40,7 @@ class StudySpec:
         out_dir: the study's folder; None makes one under ``bilo-runs/``.
         executor: how runs are spread: ``local`` processes.
         optimizer_options: overrides of the optimizers' settings, the same for every run.
+        backend_options: the backend's options, the same for every run.
     """
 
     backend: str = "analytic"
@@ -51,6 +52,7 @@ class StudySpec:
     out_dir: Path | None = None
     executor: str = "local"
     optimizer_options: Mapping[str, Any] = field(default_factory=dict)
+    backend_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         check_int("subjects", self.subjects, 1, 100_000)
@@ -133,6 +135,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
                 seed=spec.seed,
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
                 optimizer_options=spec.optimizer_options,
+                backend_options=spec.backend_options,
             )
             for subject in range(spec.subjects)
         ]
@@ -151,6 +154,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         "seed": spec.seed,
         "optimizers": list(spec.optimizers),
         "optimizer_options": dict(spec.optimizer_options),
+        "backend_options": dict(spec.backend_options),
         "workers": workers,
         "results": results,
         "per_run": per_run,

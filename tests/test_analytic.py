@@ -90,7 +90,35 @@ def test_bad_use_is_refused():
         backend.apply({"onset": 0.3, "pressure": 500.0})
     with pytest.raises(ConfigError, match="needs a setting"):
         backend.set_mode(Mode.POWERED)
-    with pytest.raises(ConfigError, match="no options"):
+    with pytest.raises(ConfigError, match=r"unknown analytic option\(s\) \['port'\]"):
         create(BackendRequest(options={"port": "/dev/ttyUSB0"}))
+    with pytest.raises(ConfigError, match="noise must be one of"):
+        create(BackendRequest(options={"noise": "pink"}))
     with pytest.raises(ConfigError, match="subject"):
         AnalyticSubject.draw(-1)
+
+
+def _residuals(options, n=20000, seed=3):
+    s = AnalyticSubject.draw(0)
+    backend = create(BackendRequest(subject=0, seed=seed, options=options))
+    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    breaths = [backend.next_breath() for _ in range(n)]
+    y = np.array([b.y for b in breaths]) - s.truth().gross(Mode.POWERED, 0.3)
+    return s, y, np.array([b.h_s for b in breaths])
+
+
+def test_heavy_tailed_noise_keeps_the_sd():
+    s, y, _ = _residuals({"noise": "student-t", "noise_df": 4.0})
+    assert y.std() == pytest.approx(s.noise_sd, rel=0.06)
+    kurtosis = np.mean(y**4) / np.mean(y**2) ** 2
+    assert kurtosis > 4.0  # a Gaussian has 3
+
+
+def test_outliers_at_the_given_rate():
+    s, y, _ = _residuals({"outlier_rate": 0.02, "outlier_sd_factor": 8.0})
+    assert np.mean(np.abs(y) > 5 * s.noise_sd) == pytest.approx(0.02 * 0.53, abs=0.004)
+
+
+def test_missing_breaths_lengthen_the_reported_interval():
+    _, _, h = _residuals({"missing_rate": 0.1}, n=5000)
+    assert 60.0 / h.mean() == pytest.approx(19.0 * 0.9, rel=0.03)

@@ -156,9 +156,13 @@ class AnalyticBackend(Backend):
     def next_breath(self) -> Breath:
         if self._sensor is None:
             raise ConfigError("set a mode before asking for breaths")
-        h = self._sensor.next_interval()
-        y = self._sensor.measure(h, self._gross)
-        return Breath(t_s=self._sensor.t_s, h_s=h, y=y)
+        h_total = 0.0
+        while True:
+            h = self._sensor.next_interval()
+            h_total += h
+            y = self._sensor.measure(h, self._gross)
+            if y is not None:
+                return Breath(t_s=self._sensor.t_s, h_s=h_total, y=y)
 
 
 def _onset(setting: Setting) -> float:
@@ -171,9 +175,16 @@ def _onset(setting: Setting) -> float:
     return check_range("onset", setting["onset"], lo - 1e-9, hi + 1e-9)
 
 
+#: Options of `bilo run --backend-opt` for this backend: the breath and noise model's fields.
+OPTIONS = ("noise", "noise_df", "outlier_rate", "outlier_sd_factor", "missing_rate", "interval_cv")
+
+
 def create(request: BackendRequest) -> AnalyticBackend:
-    """Entry point of group ``bilo.backends``."""
-    if request.options:
-        raise ConfigError(f"the analytic backend takes no options (got {sorted(request.options)})")
+    """Entry point of group ``bilo.backends``; options are fields of `BreathSettings`."""
+    unknown = sorted(set(request.options) - set(OPTIONS))
+    if unknown:
+        raise ConfigError(f"unknown analytic option(s) {unknown} (known: {list(OPTIONS)})")
+    subject = AnalyticSubject.draw(request.subject)
+    breathing = BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd, **request.options)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
-    return AnalyticBackend(AnalyticSubject.draw(request.subject), rng)
+    return AnalyticBackend(subject, rng, breathing)

@@ -57,21 +57,38 @@ def add_optimizer_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def parse_options(pairs: list[str]) -> dict[str, float | int]:
-    """``["c=0.1", "n1=60"]`` as ``{"c": 0.1, "n1": 60}``; integers stay integers."""
-    options: dict[str, float | int] = {}
+def parse_options(pairs: list[str], flag: str = "--opt") -> dict[str, float | int | str]:
+    """``["c=0.1", "n1=60", "noise=student-t"]`` as ``{"c": 0.1, "n1": 60, "noise": ...}``.
+
+    Integers stay integers, other numbers become floats, anything else stays text; the
+    receiving settings dataclass checks types and ranges.
+    """
+    options: dict[str, float | int | str] = {}
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or not key:
-            raise ConfigError(f"--opt takes KEY=VALUE (got {pair!r})")
+            raise ConfigError(f"{flag} takes KEY=VALUE (got {pair!r})")
+        value: float | int | str
         try:
-            options[key] = int(text)
+            value = int(text)
         except ValueError:
             try:
-                options[key] = float(text)
+                value = float(text)
             except ValueError:
-                raise ConfigError(f"--opt {key} needs a number (got {text!r})") from None
+                value = text
+        options[key] = value
     return options
+
+
+def add_backend_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--backend-opt",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a backend option, e.g. --backend-opt noise=student-t --backend-opt "
+        "outlier_rate=0.02 (repeatable)",
+    )
 
 
 def format_p(value: float | None) -> str:

@@ -7,6 +7,7 @@ from typing import Any
 from bilo.command import Command, Result
 from bilo.commands.common import (
     add_backend,
+    add_backend_options,
     add_optimizer,
     add_optimizer_options,
     add_out,
@@ -40,6 +41,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         help="safety bounds on p_k (default 0.21 0.50, the seed's)",
     )
     add_optimizer_options(parser)
+    add_backend_options(parser)
     add_out(parser)
     parser.add_argument(
         "--resume",
@@ -103,7 +105,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         tau_s=args.tau,
         out_dir=args.out,
         optimizer_options=options,
-        backend_options=_rig_options(args),
+        backend_options={**parse_options(args.backend_opt, "--backend-opt"), **_rig_options(args)},
     )
     return run(spec, progress)
 

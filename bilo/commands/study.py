@@ -5,6 +5,7 @@ import argparse
 from bilo.command import Command, Result
 from bilo.commands.common import (
     add_backend,
+    add_backend_options,
     add_optimizer,
     add_optimizer_options,
     add_out,
@@ -23,6 +24,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--executor", choices=EXECUTORS, default="local", help="where runs execute")
     add_optimizer_options(parser)
+    add_backend_options(parser)
     add_out(parser)
 
 
@@ -37,6 +39,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         out_dir=args.out,
         executor=args.executor,
         optimizer_options=parse_options(args.opt),
+        backend_options=parse_options(args.backend_opt, "--backend-opt"),
     )
     return run_study(spec, progress)
 
