@@ -72,6 +72,17 @@ class GroundTruth:
             raise ValueError("a powered condition needs a setting p")
         return self.standing_w_per_kg + float(self.net_cost(np.array([p]))[0])
 
+    def to_json(self, low: float = 0.13, high: float = 0.58, step: float = 0.005) -> dict[str, Any]:
+        """The ground truth on a grid, for the records (plots need no backend to redraw it)."""
+        grid = np.round(np.arange(low, high + step / 2, step), 6)
+        return {
+            "p": grid.tolist(),
+            "net_w_per_kg": [float(v) for v in self.net_cost(grid)],
+            "standing_w_per_kg": self.standing_w_per_kg,
+            "unpowered_net_w_per_kg": self.unpowered_net_w_per_kg,
+            "p_optimum": self.p_optimum,
+        }
+
     def reduction_pct(self, p: float, low: float = 0.13, high: float = 0.58) -> float:
         """Net cost saved at `p` relative to the worst setting on [low, high], in percent."""
         worst = float(self.net_cost(np.linspace(low, high, 1001)).max())

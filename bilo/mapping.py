@@ -42,7 +42,12 @@ def sscm_day(
     with records.RecordWriter(out_dir / records.BREATHS) as writer:
         data = run_protocol(backend, plan, writer, progress)
     analysis = sscm.analyse(data, plan, tau_conditions=tau_conditions)
-    return {"subject": backend.subject.index, **asdict(analysis), "breaths": int(data.y.size)}
+    result = {"subject": backend.subject.index, **asdict(analysis), "breaths": int(data.y.size)}
+    truth = backend.subject.truth
+    if truth is not None:
+        records.write_json(out_dir / records.TRUTH, truth.to_json())
+    records.write_json(out_dir / records.SUMMARY, {"kind": "sscm", **result})
+    return result
 
 
 def exact(backend: Backend) -> dict[str, Any]:

@@ -2,7 +2,9 @@
 
 A run's folder holds ``config.json`` (written before the first breath), ``breaths.jsonl`` (one
 JSON object per breath, appended and flushed as each breath arrives, so a crash or a kill keeps
-every breath up to the last one), and ``summary.json`` (written atomically at the end).
+every breath up to the last one), ``summary.json`` (written atomically at the end), and for a
+simulated subject ``truth.json`` (its noise-free landscape, so that figures can be drawn from the
+folder alone).
 """
 
 import json
@@ -18,6 +20,7 @@ from bilo.errors import ConfigError, RunError
 CONFIG = "config.json"
 BREATHS = "breaths.jsonl"
 SUMMARY = "summary.json"
+TRUTH = "truth.json"
 
 
 RUNS_ROOT = Path("bilo-runs")

@@ -187,6 +187,8 @@ def _drive(
                 origin_backend_s=first["t_backend_s"] - first["t_s"],
             )
         summary = _summary(spec, backend, optimizer, start)
+        if backend.subject.truth is not None:
+            records.write_json(out_dir / records.TRUTH, backend.subject.truth.to_json())
         with records.RecordWriter(out_dir / records.BREATHS) as writer:
             writer.count = len(replay)
             try:

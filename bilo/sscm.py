@@ -138,6 +138,8 @@ class Analysis:
         p_optimum: its minimum on the mapped range.
         depth_fraction: (max - min) / max of the cubic on the mapped range.
         tau_s: eq. 14's time constant.
+        y_bar_1: eq. 14's model value at the first breath of the fit.
+        tau_first_breath: index of that breath in the protocol's breaths.
         standing_w_per_kg: gross standing mean.
         unpowered_w_per_kg: net unpowered mean.
     """
@@ -148,6 +150,8 @@ class Analysis:
     p_optimum: float
     depth_fraction: float
     tau_s: float
+    y_bar_1: float
+    tau_first_breath: int
     standing_w_per_kg: float
     unpowered_w_per_kg: float
 
@@ -189,6 +193,8 @@ def analyse(
         p_optimum=minimum(poly),
         depth_fraction=depth_fraction(poly),
         tau_s=tau.tau_s,
+        y_bar_1=tau.y1,
+        tau_first_breath=int(np.argmax(used)),
         standing_w_per_kg=standing,
         unpowered_w_per_kg=float(means[1] - standing),
     )

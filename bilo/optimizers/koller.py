@@ -128,7 +128,7 @@ class KollerOptimizer(Optimizer):
     """The seed's method as a breath-level ask/tell object (one parameter, the onset p)."""
 
     name = "koller"
-    decision_keys = ("w_1", "lambda_1", "window_breaths", "passed", "alpha")
+    decision_keys = ("w_1", "lambda_0", "lambda_1", "y_bar_1", "window_breaths", "passed", "alpha")
 
     def __init__(self, settings: KollerSettings, p_start: float, parameter: str = "onset") -> None:
         check_range("p_start", p_start, settings.p_min, settings.p_max)
@@ -191,7 +191,9 @@ class KollerOptimizer(Optimizer):
         gradient = float(fit1.coefficients[1])
         decision: dict[str, StateValue] = {
             "w_1": self.w1,
+            "lambda_0": float(fit1.coefficients[0]),
             "lambda_1": gradient,
+            "y_bar_1": fit1.y1,
             "window_breaths": self.i,
             "passed": self.w1 > s.w_thresh,
             "alpha": None,

@@ -1,0 +1,294 @@
+"""Figures of a run, an SSCM day or a study, drawn from their folders alone (PNG, matplotlib).
+
+After the seed's figures: Fig. 5 (SSCM condition means, their cubic and the unpowered line),
+Fig. 6 (raw breaths, the instantaneous cost and the model's estimate over the protocol) and
+Fig. 7 (the optimizer's gradient fits laid on the ground truth, with w_1, start and end); and
+for a study the error in p over time of each optimizer, across subjects.
+"""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bilo import records
+from bilo.errors import ConfigError
+from bilo.sensor import FloatArray, propagate
+
+PASS_COLOUR = "tab:green"
+FAIL_COLOUR = "tab:red"
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only: no display needed
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _load(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def kind_of(folder: Path) -> str:
+    """``run``, ``sscm`` or ``study``, from the files in `folder`."""
+    if (folder / "study.json").exists():
+        return "study"
+    summary = _load(folder / records.SUMMARY) or {}
+    if summary.get("kind") == "sscm":
+        return "sscm"
+    if (folder / records.BREATHS).exists() and (folder / records.CONFIG).exists():
+        return "run"
+    raise ConfigError(f"{str(folder)!r} holds no run, SSCM day or study records")
+
+
+def plot(folder: Path) -> list[Path]:
+    """Write the figures of the records in `folder` next to them; returns their paths."""
+    kind = kind_of(folder)
+    if kind == "study":
+        return [plot_study(folder)]
+    if kind == "sscm":
+        return plot_sscm(folder)
+    return plot_run(folder)
+
+
+def _column(rows: list[dict[str, Any]], key: str) -> FloatArray:
+    return np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+
+
+def plot_run(folder: Path) -> list[Path]:
+    """`breaths.png` (Fig. 6-like) and `fits.png` (Fig. 7-like) of an optimization run."""
+    plt = _pyplot()
+    rows = list(records.read_records(folder / records.BREATHS))
+    if not rows:
+        raise ConfigError(f"{str(folder)!r} has no breaths recorded yet")
+    summary = _load(folder / records.SUMMARY) or {}
+    truth = _load(folder / records.TRUTH)
+    tau = summary.get("tau_s") or 42.0
+    t_min = _column(rows, "t_s") / 60.0
+    y, p_i, p_k = _column(rows, "y"), _column(rows, "p_i"), _column(rows, "p_k")
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True, height_ratios=[3, 2])
+    top.plot(t_min, y, ".", ms=3, color="tab:blue", alpha=0.6, label="measured breaths $\\hat y_i$")
+    if truth is not None:
+        gross = truth["standing_w_per_kg"] + np.interp(p_i, truth["p"], truth["net_w_per_kg"])
+        top.step(
+            t_min,
+            gross,
+            where="pre",
+            color="tab:olive",
+            lw=1.2,
+            label="instantaneous cost $x(p_i)$ (truth)",
+        )
+    for n, (start, stop, row) in enumerate(_windows(rows)):
+        window = rows[start:stop]
+        x_bar = row["lambda_0"] + row["lambda_1"] * _column(window, "p_i")
+        y_bar = propagate(x_bar, _column(window, "h_s"), tau, row["y_bar_1"])
+        top.plot(
+            t_min[start:stop],
+            y_bar,
+            color="tab:orange",
+            lw=1.5,
+            label="model estimate $\\bar y_i$" if n == 0 else None,
+        )
+    top.set_ylabel("metabolic power (W/kg, gross)")
+    top.legend(loc="upper right", fontsize=8)
+    top.set_title(
+        f"{summary.get('optimizer', 'run')} on {summary.get('backend', '?')}, "
+        f"subject {summary.get('subject', '?')}"
+    )
+    bottom.plot(t_min, p_i, color="tab:gray", lw=0.8, label="applied $p_i$")
+    bottom.plot(t_min, p_k, color="tab:purple", lw=2, label="current $p_k$")
+    if summary.get("p_optimum") is not None:
+        bottom.axhline(summary["p_optimum"], color="k", ls="--", lw=1, label="true optimum")
+    for row in rows:
+        if row.get("evaluated"):
+            colour = PASS_COLOUR if row.get("passed") else FAIL_COLOUR
+            bottom.axvline(row["t_s"] / 60.0, color=colour, lw=0.6, alpha=0.6)
+    bottom.set_xlabel("time (min)")
+    bottom.set_ylabel("onset p (fraction of stride)")
+    bottom.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    breaths_png = folder / "breaths.png"
+    fig.savefig(breaths_png, dpi=110)
+    plt.close(fig)
+    return [breaths_png, _plot_fits(folder, rows, summary, truth)]
+
+
+def _windows(rows: list[dict[str, Any]]) -> list[tuple[int, int, dict[str, Any]]]:
+    """(first, end, evaluation row) of each evaluation window of the records."""
+    out = []
+    for k, row in enumerate(rows):
+        if row.get("evaluated") and row.get("lambda_0") is not None:
+            out.append((k + 1 - int(row["window_breaths"]), k + 1, row))
+    return out
+
+
+def _plot_fits(
+    folder: Path, rows: list[dict[str, Any]], summary: dict[str, Any], truth: Any
+) -> Path:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    standing = 0.0
+    if truth is not None:
+        standing = truth["standing_w_per_kg"]
+        ax.plot(truth["p"], truth["net_w_per_kg"], color="k", lw=2, label="ground truth (net)")
+        ax.axvline(truth["p_optimum"], color="k", ls=":", lw=1)
+    for start, stop, row in _windows(rows):
+        window = rows[start:stop]
+        p = _column(window, "p_i")
+        grid = np.linspace(p.min(), p.max(), 10)
+        colour = PASS_COLOUR if row["passed"] else FAIL_COLOUR
+        ax.plot(grid, row["lambda_0"] + row["lambda_1"] * grid - standing, color=colour, lw=2)
+        centre = float(np.median(p))
+        ax.annotate(
+            f"$w_1$={row['w_1']:.2f}",
+            (centre, row["lambda_0"] + row["lambda_1"] * centre - standing),
+            textcoords="offset points",
+            xytext=(0, 8),
+            ha="center",
+            fontsize=8,
+            color=colour,
+        )
+    start_p, end_p = summary.get("p_start"), summary.get("p_final")
+    if truth is not None and start_p is not None and end_p is not None:
+        for p, marker, label in ((start_p, "o", "start"), (end_p, "*", "end")):
+            ax.plot(
+                p,
+                np.interp(p, truth["p"], truth["net_w_per_kg"]),
+                marker,
+                ms=12,
+                color="tab:blue",
+                label=f"{label} p = {p:.3f}",
+            )
+    ax.plot([], [], color=PASS_COLOUR, lw=2, label="gradient fit, confident (step)")
+    ax.plot([], [], color=FAIL_COLOUR, lw=2, label="gradient fit, not confident")
+    ax.set_xlabel("onset p (fraction of stride)")
+    ax.set_ylabel("metabolic power (W/kg, net)" if truth is not None else "W/kg, gross")
+    ax.set_title("gradient fits on the ground truth")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = folder / "fits.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_sscm(folder: Path) -> list[Path]:
+    """`sscm_costs.png` (Fig. 5-like) and `sscm_breaths.png` (Fig. 6-like) of an SSCM day."""
+    plt = _pyplot()
+    summary = _load(folder / records.SUMMARY)
+    config = _load(folder / records.CONFIG)
+    truth = _load(folder / records.TRUTH)
+    rows = list(records.read_records(folder / records.BREATHS))
+    settings, x_bar = summary["settings"], summary["x_bar"]
+
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    grid = np.linspace(0.13, 0.58, 200)
+    ax.plot(grid, np.polyval(summary["poly"], grid), color="gold", lw=2.5, label="cubic fit")
+    for n, (p, x) in enumerate(zip(settings, x_bar, strict=True), start=1):
+        ax.plot(p, x, "o", color=f"C{n % 10}", ms=9)
+        ax.annotate(str(n), (p, x), textcoords="offset points", xytext=(6, 4), fontsize=9)
+    ax.axhline(summary["unpowered_w_per_kg"], color="k", ls="--", lw=1, label="unpowered")
+    ax.axvline(
+        summary["p_optimum"],
+        color="gold",
+        ls=":",
+        lw=1.5,
+        label=f"SSCM optimum p = {summary['p_optimum']:.3f}",
+    )
+    if truth is not None:
+        ax.plot(truth["p"], truth["net_w_per_kg"], color="gray", lw=1, label="ground truth")
+    ax.set_xlabel("onset p (fraction of stride)")
+    ax.set_ylabel("metabolic power (W/kg, net: standing subtracted)")
+    ax.set_title(
+        f"steady-state cost mapping, subject {summary['subject']} (numbers: order of conditions)"
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    costs_png = folder / "sscm_costs.png"
+    fig.savefig(costs_png, dpi=110)
+    plt.close(fig)
+
+    t_min = _column(rows, "t_s") / 60.0
+    y, h = _column(rows, "y"), _column(rows, "h_s")
+    condition = np.array([r["condition"] for r in rows])
+    means = _condition_means(rows, condition)
+    fig, ax = plt.subplots(figsize=(11, 5))
+    ax.plot(t_min, y, ".", ms=3, color="tab:blue", alpha=0.5, label="measured breaths $\\hat y_i$")
+    ax.step(
+        t_min,
+        means[condition],
+        where="pre",
+        color="tab:olive",
+        lw=1.5,
+        label="condition means $\\bar x(p_i)$ (last 3 min)",
+    )
+    first = summary["tau_first_breath"]
+    y_bar = propagate(means[condition][first:], h[first:], summary["tau_s"], summary["y_bar_1"])
+    ax.plot(
+        t_min[first:],
+        y_bar,
+        color="tab:orange",
+        lw=1.5,
+        label=f"model estimate $\\bar y_i$ (tau = {summary['tau_s']:.1f} s)",
+    )
+    labels = ["S", "UP"] + [f"P{k}" for k in range(1, len(config["protocol"]) - 1)]
+    for c, label in enumerate(labels):
+        inside = t_min[condition == c]
+        if inside.size:
+            ax.axvline(inside[0], color="gray", lw=0.5)
+            ax.text(inside.mean(), ax.get_ylim()[1], label, ha="center", va="bottom", fontsize=8)
+    ax.set_xlabel("time (min)")
+    ax.set_ylabel("metabolic power (W/kg, gross)")
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    breaths_png = folder / "sscm_breaths.png"
+    fig.savefig(breaths_png, dpi=110)
+    plt.close(fig)
+    return [costs_png, breaths_png]
+
+
+def _condition_means(rows: list[dict[str, Any]], condition: np.ndarray) -> FloatArray:
+    t, y = _column(rows, "t_s"), _column(rows, "y")
+    means = np.empty(condition.max() + 1)
+    for c in range(means.size):
+        inside = condition == c
+        end = t[inside].max()
+        means[c] = y[inside & (t > end - 180.0)].mean()
+    return means
+
+
+def plot_study(folder: Path) -> Path:
+    """`study_error.png`: |p_k - p_optimum| over time per optimizer (median and quartiles)."""
+    plt = _pyplot()
+    study = _load(folder / "study.json")
+    grid = np.arange(0.0, study["minutes"] + 1e-9, 0.5)
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for n, name in enumerate(study["optimizers"]):
+        curves = []
+        for run in (r for r in study["per_run"] if r["optimizer"] == name):
+            rows = list(records.read_records(Path(run["out_dir"]) / records.BREATHS))
+            if not rows or run.get("p_optimum") is None:
+                continue
+            t = _column(rows, "t_s") / 60.0
+            p_k = np.concatenate([[run["p_start"]], _column(rows, "p_k")])
+            index = np.searchsorted(t, grid, side="right")
+            curves.append(np.abs(p_k[index] - run["p_optimum"]))
+        if not curves:
+            continue
+        q25, q50, q75 = np.percentile(np.array(curves), [25, 50, 75], axis=0)
+        ax.plot(grid, q50, color=f"C{n}", lw=2, label=f"{name}: median over {len(curves)}")
+        ax.fill_between(grid, q25, q75, color=f"C{n}", alpha=0.2, label=f"{name}: quartiles")
+    ax.set_xlabel("time (min)")
+    ax.set_ylabel("|p_k - p_optimum| (fraction of stride)")
+    ax.set_title(f"study: {study['subjects']} subjects on {study['backend']}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = folder / "study_error.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
