@@ -5,8 +5,9 @@ breath that would end after `t_end_s`; that breath is not part of the session.
 """
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,6 +20,12 @@ from bilo.sensor import FloatArray
 
 # Fields the loop writes itself; an optimizer's state or decision must not reuse them.
 _LOOP_KEYS = frozenset({"breath", "t_s", "t_backend_s", "h_s", "y", "p_i", "resumed", "evaluated"})
+
+
+class RecordObserver(Protocol):
+    """Anything that wants each breath's record as it is written."""
+
+    def append(self, record: Mapping[str, Any]) -> None: ...
 
 
 def _compact(values: FloatArray) -> float | list[float]:
@@ -80,11 +87,13 @@ def optimize(
     writer: RecordWriter,
     progress: Progress | None = None,
     resume: Resume | None = None,
+    observers: Sequence[RecordObserver] = (),
 ) -> OptimizationResult:
     """Run `optimizer` against `backend` until `t_end_s`, recording every breath to `writer`.
 
     With `resume`, the optimizer has been rebuilt from the records up to `resume.last_t_s`; the
     session goes on from there and its first new breath counts as after an interruption.
+    Each record also goes to every observer (e.g. a rerun recording) after it is on disk.
     """
     wall0 = time.perf_counter()
     names = optimizer.parameters
@@ -121,22 +130,23 @@ def optimize(
             raise RunError(
                 f"optimizer {optimizer.name!r} reports state under reserved names {clash}"
             )
-        writer.append(
-            {
-                "breath": writer.count + 1,
-                "t_s": t_rel,
-                "t_backend_s": breath.t_s,
-                "h_s": breath.h_s,
-                "y": breath.y,
-                "p_i": _compact(setting),
-                "resumed": resumed,
-                **state,
-                "p_k": _compact(optimizer.recommendation),
-                "evaluated": decision is not None,
-                **empty_decision,
-                **(decision or {}),
-            }
-        )
+        record = {
+            "breath": writer.count + 1,
+            "t_s": t_rel,
+            "t_backend_s": breath.t_s,
+            "h_s": breath.h_s,
+            "y": breath.y,
+            "p_i": _compact(setting),
+            "resumed": resumed,
+            **state,
+            "p_k": _compact(optimizer.recommendation),
+            "evaluated": decision is not None,
+            **empty_decision,
+            **(decision or {}),
+        }
+        writer.append(record)
+        for observer in observers:
+            observer.append(record)
         if progress:
             best = " ".join(f"{v:.3f}" for v in optimizer.recommendation)
             progress.update(t_rel / 60.0, f"p_k={best} steps={optimizer.steps}")

@@ -115,7 +115,17 @@ def make_optimizer(spec: RunSpec, start: float, tau_s: float | None) -> Optimize
     return optimizer
 
 
-def run(spec: RunSpec, progress: Progress | None = None) -> dict[str, Any]:
+@dataclass(frozen=True)
+class RerunTarget:
+    """Where a session's rerun recording goes: a file, a spawned viewer, or both."""
+
+    path: Path | None = None
+    spawn: bool = False
+
+
+def run(
+    spec: RunSpec, progress: Progress | None = None, rerun: RerunTarget | None = None
+) -> dict[str, Any]:
     """Run one session, writing its records, and return the summary of `interface.md`."""
     start = start_setting(spec)
     make_optimizer(spec, start, None)  # bad optimizer options fail before any folder exists
@@ -128,11 +138,14 @@ def run(spec: RunSpec, progress: Progress | None = None) -> dict[str, Any]:
         "p_start": start,
     }
     records.write_json(out_dir / records.CONFIG, config)
-    return _drive(spec, start, progress, replay=[])
+    return _drive(spec, start, progress, replay=[], rerun=rerun)
 
 
 def resume(
-    out_dir: Path, backend_options: Mapping[str, Any], progress: Progress | None = None
+    out_dir: Path,
+    backend_options: Mapping[str, Any],
+    progress: Progress | None = None,
+    rerun: RerunTarget | None = None,
 ) -> dict[str, Any]:
     """Continue an interrupted session from its folder.
 
@@ -153,7 +166,7 @@ def resume(
     recorded["backend_options"] = {**recorded["backend_options"], **backend_options}
     spec = RunSpec(**recorded)
     rows = list(records.read_records(out_dir / records.BREATHS))
-    return _drive(spec, float(config["p_start"]), progress, replay=rows)
+    return _drive(spec, float(config["p_start"]), progress, replay=rows, rerun=rerun)
 
 
 def _replay(optimizer: Optimizer, rows: list[dict[str, Any]]) -> None:
@@ -170,7 +183,11 @@ def _replay(optimizer: Optimizer, rows: list[dict[str, Any]]) -> None:
 
 
 def _drive(
-    spec: RunSpec, start: float, progress: Progress | None, replay: list[dict[str, Any]]
+    spec: RunSpec,
+    start: float,
+    progress: Progress | None,
+    replay: list[dict[str, Any]],
+    rerun: RerunTarget | None = None,
 ) -> dict[str, Any]:
     out_dir = spec.out_dir
     assert out_dir is not None
@@ -187,19 +204,35 @@ def _drive(
                 origin_backend_s=first["t_backend_s"] - first["t_s"],
             )
         summary = _summary(spec, backend, optimizer, start)
-        if backend.subject.truth is not None:
-            records.write_json(out_dir / records.TRUTH, backend.subject.truth.to_json())
+        truth = None if backend.subject.truth is None else backend.subject.truth.to_json()
+        if truth is not None:
+            records.write_json(out_dir / records.TRUTH, truth)
+        observers = []
+        if rerun is not None:
+            from bilo.rerun_log import RunRecorder, open_stream  # rerun only when recording
+
+            stream = open_stream(rerun.path, rerun.spawn, name=out_dir.name)
+            observers.append(RunRecorder(stream, summary["tau_s"] or LITERATURE_TAU_S, truth))
         with records.RecordWriter(out_dir / records.BREATHS) as writer:
             writer.count = len(replay)
             try:
                 result = optimize(
-                    optimizer, backend, spec.minutes * 60.0, writer, progress, resume=point
+                    optimizer,
+                    backend,
+                    spec.minutes * 60.0,
+                    writer,
+                    progress,
+                    resume=point,
+                    observers=observers,
                 )
             except (RunError, KeyboardInterrupt) as exc:
                 summary.update(_outcome(backend, optimizer, writer.count, wall0, None))
                 summary.update(completed=False, stopped=str(exc) or type(exc).__name__)
                 records.write_json(out_dir / records.SUMMARY, summary)
                 raise
+            finally:
+                for observer in observers:
+                    observer.close()
     summary.update(_outcome(backend, optimizer, result.breaths, wall0, result.simulated_s))
     summary["completed"] = True
     records.write_json(out_dir / records.SUMMARY, summary)

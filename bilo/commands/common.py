@@ -93,3 +93,12 @@ def add_backend_options(parser: argparse.ArgumentParser) -> None:
 
 def format_p(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.3f}"
+
+
+def add_rerun(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--rerun", type=Path, default=None, metavar="FILE.rrd", help="record to a rerun file"
+    )
+    parser.add_argument(
+        "--rerun-spawn", action="store_true", help="stream to a live rerun viewer (needs a display)"
+    )

@@ -11,11 +11,12 @@ from bilo.commands.common import (
     add_optimizer,
     add_optimizer_options,
     add_out,
+    add_rerun,
     format_p,
     parse_options,
 )
 from bilo.progress import Progress
-from bilo.session import RunSpec, resume, run
+from bilo.session import RerunTarget, RunSpec, resume, run
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +44,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     add_optimizer_options(parser)
     add_backend_options(parser)
     add_out(parser)
+    add_rerun(parser)
     parser.add_argument(
         "--resume",
         type=Path,
@@ -89,9 +91,15 @@ def _rig_options(args: argparse.Namespace) -> dict[str, Any]:
     return {k: v for k, v in given.items() if v is not None}
 
 
+def _rerun(args: argparse.Namespace) -> RerunTarget | None:
+    if args.rerun is None and not args.rerun_spawn:
+        return None
+    return RerunTarget(args.rerun, args.rerun_spawn)
+
+
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     if args.resume is not None:
-        return resume(args.resume, _rig_options(args), progress)
+        return resume(args.resume, _rig_options(args), progress, _rerun(args))
     options = parse_options(args.opt)
     if args.bounds is not None:
         options.update(p_min=args.bounds[0], p_max=args.bounds[1])
@@ -107,7 +115,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         optimizer_options=options,
         backend_options={**parse_options(args.backend_opt, "--backend-opt"), **_rig_options(args)},
     )
-    return run(spec, progress)
+    return run(spec, progress, _rerun(args))
 
 
 def summarize(r: Result) -> str:

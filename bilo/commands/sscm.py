@@ -1,9 +1,12 @@
 """`bilo sscm`: the seed's steady-state cost mapping on a backend."""
 
 import argparse
+import json
+from pathlib import Path
 
+from bilo import records
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_out, format_p
+from bilo.commands.common import add_backend, add_out, add_rerun, format_p
 from bilo.mapping import exact, schedule_rng, sscm_day
 from bilo.progress import Progress
 from bilo.records import default_dir, prepare_dir
@@ -25,6 +28,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     )
 
     add_out(parser)
+    add_rerun(parser)
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
@@ -40,11 +44,28 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
             tau_conditions=args.tau_from,
             progress=progress,
         )
+    if args.rerun is not None or args.rerun_spawn:
+        _record(out_dir, result, args)
     truth = backend.subject.truth
     result["p_optimum_true"] = None if truth is None else truth.p_optimum
     result["tau_true_s"] = backend.subject.tau_s
     result["out_dir"] = str(out_dir)
     return result
+
+
+def _record(out_dir: Path, result: Result, args: argparse.Namespace) -> None:
+    from bilo.rerun_log import open_stream, record_sscm
+
+    config = json.loads((out_dir / records.CONFIG).read_text())
+    truth_path = out_dir / records.TRUTH
+    truth = json.loads(truth_path.read_text()) if truth_path.exists() else None
+    record_sscm(
+        open_stream(args.rerun, args.rerun_spawn, name=out_dir.name),
+        list(records.read_records(out_dir / records.BREATHS)),
+        result,
+        config["protocol"],
+        truth,
+    )
 
 
 def summarize(r: Result) -> str:

@@ -1,0 +1,201 @@
+"""Rerun recordings of runs and SSCM days, on one timeline of session time (``session_time``).
+
+Entities of an optimization run:
+    ``breaths/measured``        each breath's measurement y_i (W/kg)
+    ``breaths/model_estimate``  each evaluation window's fitted model y_bar_i (eqs. 4-8)
+    ``cost/instantaneous``      the true instantaneous cost x(p_i), when the backend knows it
+    ``setting/p_i``, ``setting/p_k``, ``setting/p_optimum``
+    ``fits/w_1``, ``fits/lambda_1``  each evaluation's Akaike weight and gradient
+    ``events``                  a text line per evaluation (passed or failed) and per step
+Entities of an SSCM day: ``breaths/measured``, ``sscm/condition_mean`` (each breath's condition
+mean), ``events`` (the condition schedule), and static ``sscm/landscape/*`` (the condition means,
+their cubic and, when known, the true landscape, in (p, W/kg) coordinates).
+
+Breath data are sent in batches with `send_columns`, which keeps the recording's cost small.
+"""
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bilo.errors import ConfigError
+from bilo.sensor import propagate
+
+TIMELINE = "session_time"
+_BATCH = 64
+
+
+def open_stream(path: Path | None, spawn: bool, name: str) -> Any:
+    """A recording stream saving to `path` and/or streaming to a spawned viewer."""
+    import rerun as rr
+
+    if path is None and not spawn:
+        raise ConfigError("a rerun recording needs a file (--rerun FILE.rrd) or --rerun-spawn")
+    stream = rr.RecordingStream("bilo", recording_id=name)
+    sinks: list[Any] = []
+    if path is not None:
+        sinks.append(rr.FileSink(str(path)))
+    if spawn:
+        stream.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    stream.set_sinks(*sinks)
+    return stream
+
+
+class _Columns:
+    """Scalars of several entities gathered per breath and sent together."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self._data: dict[str, tuple[list[float], list[float]]] = {}
+
+    def add(self, entity: str, t_s: float, value: float | None) -> None:
+        if value is None or not np.isfinite(value):
+            return
+        times, values = self._data.setdefault(entity, ([], []))
+        times.append(t_s)
+        values.append(float(value))
+
+    def send(self) -> None:
+        import rerun as rr
+
+        for entity, (times, values) in self._data.items():
+            if times:
+                self.stream.send_columns(
+                    entity,
+                    indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(times))],
+                    columns=rr.Scalars.columns(scalars=np.asarray(values)),
+                )
+        self._data.clear()
+
+    def text(self, entity: str, times: Sequence[float], lines: Sequence[str]) -> None:
+        import rerun as rr
+
+        if times:
+            self.stream.send_columns(
+                entity,
+                indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(times))],
+                columns=rr.TextLog.columns(text=list(lines)),
+            )
+
+
+def _style(stream: Any) -> None:
+    import rerun as rr
+
+    stream.log(
+        "breaths/measured", rr.SeriesPoints(names="measured y_i", marker_sizes=2), static=True
+    )
+    stream.log(
+        "breaths/model_estimate", rr.SeriesLines(names="model estimate", widths=2), static=True
+    )
+    stream.log("setting/p_k", rr.SeriesLines(names="p_k", widths=3), static=True)
+
+
+class RunRecorder:
+    """Observes an optimization loop's records and writes them to a rerun stream.
+
+    Args:
+        stream: an open recording stream (`open_stream`).
+        tau_s: the optimizer's tau, to redraw each evaluation's model estimate.
+        truth: the run's ``truth.json`` content, or None.
+    """
+
+    def __init__(self, stream: Any, tau_s: float, truth: Mapping[str, Any] | None) -> None:
+        self.stream = stream
+        self._tau = tau_s
+        self._truth = truth
+        self._columns = _Columns(stream)
+        self._rows: list[Mapping[str, Any]] = []
+        self._events: tuple[list[float], list[str]] = ([], [])
+        _style(stream)
+
+    def append(self, record: Mapping[str, Any]) -> None:
+        self._rows.append(record)
+        t, c = record["t_s"], self._columns
+        c.add("breaths/measured", t, record["y"])
+        c.add("setting/p_i", t, _first(record["p_i"]))
+        c.add("setting/p_k", t, _first(record["p_k"]))
+        if self._truth is not None:
+            p_i = _first(record["p_i"])
+            net = float(np.interp(p_i, self._truth["p"], self._truth["net_w_per_kg"]))
+            c.add("cost/instantaneous", t, self._truth["standing_w_per_kg"] + net)
+            c.add("setting/p_optimum", t, self._truth["p_optimum"])
+        if record.get("evaluated"):
+            self._evaluation(record)
+        if len(self._rows) % _BATCH == 0:
+            self.flush()
+
+    def _evaluation(self, record: Mapping[str, Any]) -> None:
+        t, c = record["t_s"], self._columns
+        c.add("fits/w_1", t, record.get("w_1"))
+        c.add("fits/lambda_1", t, record.get("lambda_1"))
+        verdict = "passed" if record.get("passed") else "failed"
+        line = f"evaluation at p_k={_first(record['p_k']):.4f}: w_1={record['w_1']:.3f} {verdict}"
+        if record.get("lambda_0") is not None:
+            window = self._rows[-int(record["window_breaths"]) :]
+            p = np.array([_first(r["p_i"]) for r in window])
+            h = np.array([r["h_s"] for r in window])
+            y_bar = propagate(
+                record["lambda_0"] + record["lambda_1"] * p, h, self._tau, record["y_bar_1"]
+            )
+            for row, value in zip(window, y_bar, strict=True):
+                c.add("breaths/model_estimate", row["t_s"], float(value))
+        if record.get("passed"):
+            line += f"; step to p_k={_first(record['p_k']):.4f} (k={record.get('k')})"
+        self._events[0].append(t)
+        self._events[1].append(line)
+
+    def flush(self) -> None:
+        self._columns.send()
+        self._columns.text("events", *self._events)
+        self._events = ([], [])
+
+    def close(self) -> None:
+        self.flush()
+        self.stream.flush()
+        self.stream.disconnect()
+
+
+def record_sscm(
+    stream: Any,
+    rows: Sequence[Mapping[str, Any]],
+    analysis: Mapping[str, Any],
+    labels: Sequence[str],
+    truth: Mapping[str, Any] | None,
+) -> None:
+    """Write an SSCM day's breaths, schedule, condition means and landscape to `stream`."""
+    import rerun as rr
+
+    _style(stream)
+    columns = _Columns(stream)
+    condition = np.array([r["condition"] for r in rows])
+    t = np.array([r["t_s"] for r in rows])
+    y = np.array([r["y"] for r in rows])
+    means = np.array(
+        [
+            y[(condition == k) & (t > t[condition == k].max() - 180.0)].mean()
+            for k in range(condition.max() + 1)
+        ]
+    )
+    for row, mean in zip(rows, means[condition], strict=True):
+        columns.add("breaths/measured", row["t_s"], row["y"])
+        columns.add("sscm/condition_mean", row["t_s"], float(mean))
+    columns.send()
+    starts = [float(t[condition == k].min()) for k in range(condition.max() + 1)]
+    columns.text("events", starts, [f"condition {k + 1}: {labels[k]}" for k in range(len(starts))])
+    p, x = np.asarray(analysis["settings"]), np.asarray(analysis["x_bar"])
+    stream.log("sscm/landscape/means", rr.Points2D(np.c_[p, x], radii=0.004), static=True)
+    grid = np.linspace(0.13, 0.58, 100)
+    cubic = np.c_[grid, np.polyval(analysis["poly"], grid)]
+    stream.log("sscm/landscape/cubic", rr.LineStrips2D([cubic]), static=True)
+    if truth is not None:
+        true = np.c_[truth["p"], truth["net_w_per_kg"]]
+        stream.log("sscm/landscape/truth", rr.LineStrips2D([true]), static=True)
+    stream.flush()
+    stream.disconnect()
+
+
+def _first(value: float | Sequence[float]) -> float:
+    return float(value) if isinstance(value, int | float) else float(value[0])
