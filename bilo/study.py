@@ -23,7 +23,7 @@ from bilo.progress import Progress
 from bilo.session import LITERATURE_TAU_S, PARAMETERS, RunSpec, run
 from bilo.validation import check_int, check_range
 
-EXECUTORS = ("local",)
+EXECUTORS = ("local", "ray")
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ def _run_quietly(spec: RunSpec) -> dict[str, Any]:
 def _map(
     specs: Sequence[RunSpec], workers: int, on_done: Callable[[int], None]
 ) -> list[dict[str, Any]]:
-    """Run every spec, in worker processes when there is more than one worker."""
+    """Run every spec, in local worker processes when there is more than one worker."""
     results: list[dict[str, Any] | None] = [None] * len(specs)
     if workers == 1:
         for index, spec in enumerate(specs):
@@ -87,6 +87,44 @@ def _map(
             for done, future in enumerate(as_completed(futures), start=1):
                 results[futures[future]] = future.result()
                 on_done(done)
+    return [r for r in results if r is not None]
+
+
+def _map_ray(
+    specs: Sequence[RunSpec], workers: int | None, on_done: Callable[[int], None]
+) -> list[dict[str, Any]]:
+    """Run every spec as a Ray task: on the cluster at ``RAY_ADDRESS``, else on a local one.
+
+    Every run writes its records to its own folder, which must be on storage that the
+    workers share with this process (on one machine it is).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--executor ray needs Ray: pip install 'bilo[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        address = os.environ.get("RAY_ADDRESS")
+        ray.init(
+            address=address,
+            num_cpus=None if address else workers,
+            log_to_driver=False,
+            include_dashboard=False,
+        )
+    results: list[dict[str, Any] | None] = [None] * len(specs)
+    try:
+        task = ray.remote(_run_quietly)
+        pending = {task.remote(spec): k for k, spec in enumerate(specs)}
+        done = 0
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                results[pending.pop(ref)] = ray.get(ref)
+                done += 1
+                on_done(done)
+    finally:
+        if started:
+            ray.shutdown()
     return [r for r in results if r is not None]
 
 
@@ -142,9 +180,15 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         if progress:
             progress.start(f"study {name}", len(specs), "runs")
         wall0 = time.perf_counter()
-        runs = _map(
-            specs, min(workers, len(specs)), lambda n: progress.update(n) if progress else None
-        )
+
+        def report(n: int) -> None:
+            if progress:
+                progress.update(n)
+
+        if spec.executor == "ray":
+            runs = _map_ray(specs, spec.workers, report)
+        else:
+            runs = _map(specs, min(workers, len(specs)), report)
         results[name] = {**aggregate(runs), "wall_s": time.perf_counter() - wall0}
         per_run.extend(runs)
     study = {

@@ -311,3 +311,33 @@ def test_ctrl_c_keeps_a_complete_record(tmp_path):
     kept = list(records.read_records(out / records.BREATHS))
     assert summary["completed"] is False and summary["breaths"] == len(kept) > 200
     assert summary["p_final"] == kept[-1]["p_k"]
+
+
+def test_study_on_ray_matches_local(tmp_path, capsys):
+    pytest.importorskip("ray")
+
+    def study(executor, name):
+        return _json(
+            capsys,
+            [
+                "study",
+                "--backend",
+                "analytic",
+                "--subjects",
+                "4",
+                "--minutes",
+                "10",
+                "--executor",
+                executor,
+                "--workers",
+                "2",
+                "--json",
+                "--quiet",
+                "--out",
+                str(tmp_path / name),
+            ],
+        )
+
+    local, distributed = study("local", "local"), study("ray", "ray")
+    strip = lambda runs: [{k: v for k, v in r.items() if k not in TIMING} for r in runs]  # noqa: E731
+    assert strip(local["per_run"]) == strip(distributed["per_run"])

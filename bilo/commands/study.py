@@ -22,7 +22,12 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: all cores)"
     )
-    parser.add_argument("--executor", choices=EXECUTORS, default="local", help="where runs execute")
+    parser.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local processes, or ray (the cluster at RAY_ADDRESS, else a local one)",
+    )
     add_optimizer_options(parser)
     add_backend_options(parser)
     add_out(parser)
