@@ -65,9 +65,9 @@ class RunSpec:
         check_int("seed", self.seed, 0, None)
         if self.tau_s is not None:
             check_range("tau", self.tau_s, 5, 600)
-        bounds = KollerSettings()
         if self.start is not None:
-            check_range("start", self.start, bounds.p_min, bounds.p_max)
+            low, high = safety_bounds(self)
+            check_range("start", self.start, low, high)
 
 
 def run_label(spec: RunSpec, kind: str = "run") -> str:
@@ -75,15 +75,19 @@ def run_label(spec: RunSpec, kind: str = "run") -> str:
     return f"{kind}-{spec.backend}-s{spec.subject}-seed{spec.seed}"
 
 
+def safety_bounds(spec: RunSpec) -> tuple[float, float]:
+    """The bounds on p_k: the seed's, unless the optimizer options override p_min or p_max."""
+    given = {k: v for k, v in spec.optimizer_options.items() if k in ("p_min", "p_max")}
+    bounds = KollerSettings.from_options(given)
+    return bounds.p_min, bounds.p_max
+
+
 def start_setting(spec: RunSpec) -> float:
     """The initial onset: given, or drawn within the safety bounds from the session's seed."""
     if spec.start is not None:
         return spec.start
-    bounds = KollerSettings.from_options(
-        {k: v for k, v in spec.optimizer_options.items() if k in ("p_min", "p_max")}
-    )
     rng = np.random.default_rng([spec.seed, spec.subject, _STREAM_START])
-    return float(rng.uniform(bounds.p_min, bounds.p_max))
+    return float(rng.uniform(*safety_bounds(spec)))
 
 
 def make_backend(spec: RunSpec, record_dir: Path | None = None) -> Backend:

@@ -347,6 +347,8 @@ def create(request: BackendRequest) -> HardwareBackend:
     unknown = sorted(set(options) - known)
     if unknown:
         raise ConfigError(f"unknown hardware option(s) {unknown} (known: {sorted(known)})")
+    if "hard_limits" in options:  # a list after a round trip through the run's config.json
+        options["hard_limits"] = tuple(options["hard_limits"])
     settings = RigSettings(**options)
     check_range("mass", mass, 20, 250)
     board = SerialLink(port)
