@@ -130,6 +130,7 @@ class HardwareBackend(Backend):
         self._fault_since = 0.0
         self._p: float | None = None
         self._mode = proto.BoardMode.OFF
+        self._confirmed = proto.BoardMode.OFF
         self._discard_next = False
         self._resumed = False
         self.faults: list[str] = []
@@ -262,8 +263,10 @@ class HardwareBackend(Backend):
         if isinstance(message, proto.Heartbeat):
             self._last_hb = self._clock()
             if (
+                # Only once the board has confirmed POWERED: a heartbeat it sent before it read
+                # the MODE command rightly shows the old mode.
                 self._fault is None
-                and self._mode is proto.BoardMode.POWERED
+                and self._confirmed is proto.BoardMode.POWERED
                 and (message.mode is not proto.BoardMode.POWERED)
             ):
                 self._enter_fault(f"board reports mode {message.mode.value}")
@@ -271,6 +274,8 @@ class HardwareBackend(Backend):
             self._last_error = self._clock()
             self._enter_fault(f"board error {message.code} {message.text}")
         elif isinstance(message, proto.AckSet | proto.AckMode | proto.Pong):
+            if isinstance(message, proto.AckMode):
+                self._confirmed = message.mode
             self._acks.append(message)
 
     def _on_cart(self, line: str) -> None:

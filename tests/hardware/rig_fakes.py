@@ -62,6 +62,9 @@ class FakeRig:
             self.p = cmd.p
             self._replies.append(proto.encode(proto.AckSet(cmd.p)))
         elif isinstance(cmd, proto.SetMode):
+            # A heartbeat the board sent just before it read the command is still in flight.
+            beat = proto.Heartbeat(int(self.clock.t * 1000), self.mode, self.p)
+            self._replies.append(proto.encode(beat))
             self.mode = cmd.mode
             self._replies.append(proto.encode(proto.AckMode(cmd.mode)))
         elif isinstance(cmd, proto.Ping):

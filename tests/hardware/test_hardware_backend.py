@@ -213,3 +213,16 @@ def test_the_optimizer_restarts_its_evaluation_after_a_fault(tmp_path):
     assert first_eval["breath"] > resumed[0]["breath"]
     sent = [float(c.split()[1]) for _, c in rig.commands("SET")]
     assert all(HARD_LIMITS[0] <= p <= HARD_LIMITS[1] for p in sent)
+
+
+def test_a_heartbeat_from_before_the_mode_change_is_no_fault(tmp_path):
+    rig = FakeRig(breaths=BREATHS)
+    backend = _backend(rig, tmp_path)
+    # The board beats OFF until it reads MODE POWERED; that beat may arrive after the command.
+    rig.clock.t += 0.1
+    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    [backend.next_breath() for _ in range(3)]
+    assert backend.faults == []
+    rig.mode = proto.BoardMode.UNPOWERED  # the board's own watchdog tripped
+    backend.next_breath()
+    assert backend.faults == ["board reports mode UNPOWERED"]
