@@ -793,6 +793,11 @@ class RigEmulator:
 
     def _start_session(self, now: float) -> None:
         self._session_s = now
+        # The subject steps on the treadmill: gait events from the next one on.
+        t_board = now * self.settings.speed
+        self._next_gait = int(t_board // STRIDE_S) * len(_GAIT)
+        while self._gait_event(self._next_gait)[0] < t_board:
+            self._next_gait += 1
         first = self._take_breath()
         self._origin_s = first.t_s - first.h_s
         truth = self.backend.subject.truth
