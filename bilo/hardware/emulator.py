@@ -483,6 +483,10 @@ class RigEmulator:
 
     def _close(self) -> None:
         for client in self._clients:
+            # What was sent must arrive before the stream ends (a bounded wait, then give up).
+            with contextlib.suppress(OSError):
+                client.sock.settimeout(1.0)
+                client.sock.sendall(client.pending)
             client.sock.close()
         self._clients.clear()
         self._selector.close()
@@ -848,27 +852,31 @@ class RigEmulator:
         self._pending = None
         vo2, vco2 = self._gas(breath.y)
         line = self._format(t, vo2, vco2)
+        glitch: tuple[str, str] | None = None
         if self._stalled(t):
             fate = "withheld"
-            self._record(now, "cart", "out", line, fate)
         else:
-            self._glitch(now, t, vo2, vco2, line)
+            glitch = self._glitch(t, vo2, vco2, line)
             u = self._rng_cart.random()
             fate = "ok"
             if u < self.faults.cart_drop:
                 fate = "dropped"
-                self._record(now, "cart", "out", line, fate)
-            else:
-                if u < self.faults.cart_drop + self.faults.cart_corrupt:
-                    fate = "corrupted"
-                    line = corrupt_line(line, self._rng_cart, ",")
-                self._cart_send(now, line, fate)
-            if fate == "ok":
-                self._last_line = line
-        self._last_t = t
+            elif u < self.faults.cart_drop + self.faults.cart_corrupt:
+                fate = "corrupted"
+                line = corrupt_line(line, self._rng_cart, ",")
+        # Recorded before it is sent: whatever a host has read, the emulator's record holds.
         self.counts[f"breath_{fate}"] += 1
         with self._lock:
             self._breaths.append(EmittedBreath(t, breath.h_s, breath.y, fate))
+        if glitch is not None:
+            self._cart_send(now, glitch[1], f"glitch:{glitch[0]}")
+        if fate in ("ok", "corrupted"):
+            self._cart_send(now, line, fate)
+        else:
+            self._record(now, "cart", "out", line, fate)
+        if fate == "ok":
+            self._last_line = line
+        self._last_t = t
         minutes = self.settings.minutes
         if minutes is not None and t > minutes * 60.0:
             self._state = _State.ENDED
@@ -882,10 +890,11 @@ class RigEmulator:
         else:
             self._schedule_next()
 
-    def _glitch(self, now: float, t: float, vo2: float, vco2: float, line: str) -> None:
+    def _glitch(self, t: float, vo2: float, vco2: float, line: str) -> tuple[str, str] | None:
+        """Maybe a glitch line to send before the breath's: (kind, line)."""
         f = self.faults
         if f.glitch_rate == 0 or self._rng_cart.random() >= f.glitch_rate:
-            return
+            return None
         kind = f.glitch_kinds[int(self._rng_cart.integers(len(f.glitch_kinds)))]
         mid = 0.5 * (self._last_t + t)
         if kind == "repeat":
@@ -899,6 +908,6 @@ class RigEmulator:
         elif kind == "empty":
             text = "\n"
         else:  # partial
-            text = line[: int(self._rng_cart.integers(0, line.rfind(",")))] + "\n"
+            text = line[: int(self._rng_cart.integers(1, line.rfind(",")))] + "\n"
         self.counts[f"glitch_{kind}"] += 1
-        self._cart_send(now, text, f"glitch:{kind}")
+        return kind, text
