@@ -132,11 +132,7 @@ def test_watchdog_unpowers_the_board_after_2_s_without_host_lines(rig, host):
     switched = [t for t, mode in modes if mode is BoardMode.UNPOWERED]
     assert all(mode is BoardMode.POWERED for t, mode in modes if t < 1.95)
     assert switched and 1.95 <= switched[0] <= 2.2
-    assert backend.calls[-1][:2] == ("set_mode", Mode.UNPOWERED) or (
-        "set_mode",
-        Mode.UNPOWERED,
-        None,
-    ) in backend.calls
+    assert ("set_mode", Mode.UNPOWERED, None) in backend.calls  # the subject follows
     assert emu.board_mode is BoardMode.UNPOWERED
     assert emu.summary()["faults"]["watchdog"] == 1
 
@@ -466,16 +462,17 @@ def read_ready(proc):
 
 
 def test_command_prints_where_to_connect_and_ends_cleanly_on_sigterm():
+    args = ["rig-emulator", "--backend", "analytic", "--subject", "2", "--speed", "50"]
     proc = subprocess.Popen(
-        [BILO, "rig-emulator", "--backend", "analytic", "--subject", "2", "--speed", "50"]
-        + ["--json", "--quiet", "--seed", "4"],  # noqa: RUF005 - two lines of arguments
+        [BILO, *args, "--json", "--quiet", "--seed", "4"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
         ready = json.loads(read_ready(proc))
-        assert set(ready) >= {"device", "breaths"} and ready["breaths"].startswith("tcp://127.0.0.1:")
+        assert set(ready) >= {"device", "breaths"}
+        assert ready["breaths"].startswith("tcp://127.0.0.1:")
         assert os.path.exists(ready["device"])
         port = serial.Serial(ready["device"], 115200, timeout=1)
         port.write(b"PING 9\n")
