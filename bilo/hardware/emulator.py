@@ -72,6 +72,8 @@ _CART_BACKLOG_BYTES = 1 << 20
 _MAX_LINE_BYTES = 512
 _END_ACK_GRACE_S = 0.5
 _IDLE_WAKE_S = 0.05
+_GAIT_BATCH_S = 0.005
+_GAIT_PER_TICK = 10  # with batches 5 ms apart: at most 2000 EVT lines per wall second
 
 
 @dataclass(frozen=True)
@@ -503,7 +505,9 @@ class RigEmulator:
         if self._pending is not None:
             times.append(self._session_s + (self._pending.t_s - self._origin_s) / speed)
         if self.settings.gait_events and self._state is not _State.BOOTED:
-            times.append(self._gait_event(self._next_gait)[0] / speed)
+            # Sped up, steps come faster than the loop should wake: send them in batches.
+            due = self._gait_event(self._next_gait)[0] / speed
+            times.append(max(due, now + _GAIT_BATCH_S))
         f = self.faults
         for at in (f.board_error_at_s, f.board_silent_at_s):
             if at is not None:
@@ -572,13 +576,17 @@ class RigEmulator:
 
     def _send_gait(self, now: float) -> None:
         t_board = now * self.settings.speed
-        # Events older than one heartbeat (the loop was held up) are skipped, not burst.
-        oldest = t_board - HEARTBEAT_S * self.settings.speed
-        while (event := self._gait_event(self._next_gait))[0] <= t_board:
-            self._next_gait += 1
-            t, leg, kind = event
-            if t >= oldest:
-                self._board_send(now, protocol.GaitEvent(int(t * 1000.0), leg, kind))
+        # Due events beyond the last few (a loop held up, or a speed at which steps outpace
+        # any host) are skipped, not burst: the links stay usable at any speed.
+        due = int(t_board // STRIDE_S) * len(_GAIT)
+        while self._gait_event(due)[0] <= t_board:
+            due += 1
+        first = max(self._next_gait, due - _GAIT_PER_TICK)
+        self.counts["gait_skipped"] += first - self._next_gait
+        for index in range(first, due):
+            t, leg, kind = self._gait_event(index)
+            self._board_send(now, protocol.GaitEvent(int(t * 1000.0), leg, kind))
+        self._next_gait = max(self._next_gait, due)
 
     def _on_pty(self, _mask: int) -> None:
         try:
