@@ -30,6 +30,7 @@ wall-clock timing), and the host-to-board faults only on the sequence of host li
 """
 
 import contextlib
+import dataclasses
 import enum
 import fcntl
 import math
@@ -281,14 +282,17 @@ class RigEmulator:
         self,
         backend: Backend,
         *,
-        speed: float = 1.0,
+        speed: float | None = None,
         faults: FaultPlan | None = None,
         rng: np.random.Generator | None = None,
         settings: RigSettings | None = None,
     ) -> None:
-        """`settings` gives every option; `speed` is a shortcut used when it is None."""
+        """`settings` gives every option (default `RigSettings()`); `speed`, if given, replaces
+        its speed. `rng` draws the faults (default: seed 0)."""
         self.backend = backend
-        self.settings = settings if settings is not None else RigSettings(speed=speed)
+        self.settings = settings if settings is not None else RigSettings()
+        if speed is not None:
+            self.settings = dataclasses.replace(self.settings, speed=speed)
         self.faults = faults if faults is not None else FaultPlan()
         self.mass_kg = self.settings.mass_kg or backend.subject.mass_kg
         check_range("mass", self.mass_kg, 20, 250)
@@ -361,9 +365,16 @@ class RigEmulator:
         if not self._done.is_set():
             self._stopped_by = "stop"
         self._stop.set()
-        with contextlib.suppress(OSError):
-            os.write(self._wake_w, b"x")
+        if self._wake_w >= 0:
+            with contextlib.suppress(OSError):
+                os.write(self._wake_w, b"x")
         self._thread.join(timeout)
+        if not self._thread.is_alive() and self._wake_w >= 0:
+            # Closed here, not by the loop: a closed descriptor's number may be reused at once,
+            # and a late wake-up byte must never land in someone else's file.
+            os.close(self._wake_r)
+            os.close(self._wake_w)
+            self._wake_r = self._wake_w = -1
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait until the loop has ended (`minutes` streamed, stopped, or failed)."""
@@ -493,7 +504,7 @@ class RigEmulator:
         self._clients.clear()
         self._selector.close()
         self._server.close()
-        for fd in (self._master, self._slave, self._wake_r, self._wake_w):
+        for fd in (self._master, self._slave):
             with contextlib.suppress(OSError):
                 os.close(fd)
 
