@@ -479,6 +479,14 @@ def test_command_prints_where_to_connect_and_ends_cleanly_on_sigterm():
         reply = b""
         while b"PONG" not in reply:
             reply += port.readline()
+        host, _, tcp_port = ready["breaths"].removeprefix("tcp://").partition(":")
+        stream = socket.create_connection((host, int(tcp_port)), timeout=5).makefile("r")
+        assert stream.readline() == "t_s,vo2_ml_min,vco2_ml_min\n"
+        port.write(b"SET 0.3000\nMODE POWERED\n")
+        lines = [stream.readline()]
+        for _ in range(5):
+            lines.append(stream.readline())
+            port.write(b"SET 0.3000\n")
         port.close()
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=5)
@@ -487,6 +495,54 @@ def test_command_prints_where_to_connect_and_ends_cleanly_on_sigterm():
     assert proc.returncode == 0, err
     assert out == ""  # nothing after the ready line
     assert "stopped by signal" in err and "1 PING" in err
+    # The subject of `bilo run --backend analytic --subject 2 --seed 4`, breath for breath.
+    direct = make_backend(RunSpec(backend="analytic", subject=2, seed=4))
+    direct.set_mode(Mode.POWERED, {"onset": 0.3})
+    received = parse(lines, ready["mass_kg"])[1:]
+    expected = [direct.next_breath() for _ in received]
+    assert [b.t_s for b in received] == [b.t_s for b in expected]
+    assert max(abs(r.y - e.y) for r, e in zip(received, expected, strict=True)) < 1e-9
+
+
+def test_command_ends_by_itself_after_its_minutes():
+    args = ["rig-emulator", "--backend", "analytic", "--speed", "2000", "--minutes", "0.5"]
+    proc = subprocess.Popen(
+        [BILO, *args, "--json", "--quiet", "--linger", "0.2", "--cart-drop", "0.2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        ready = json.loads(read_ready(proc))
+        host, _, tcp_port = ready["breaths"].removeprefix("tcp://").partition(":")
+        stream = socket.create_connection((host, int(tcp_port)), timeout=5).makefile("r")
+        stream.readline()
+        port = serial.Serial(ready["device"], 115200, timeout=0)
+        port.write(b"SET 0.3000\nMODE POWERED\n")
+        lines = []
+        while line := stream.readline():
+            lines.append(line)
+            with contextlib.suppress(serial.SerialException):
+                port.write(b"SET 0.3000\n")
+        _, err = proc.communicate(timeout=5)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert "stopped by minutes" in err and "cart_dropped" in err
+    assert float(lines[-2].split(",")[0]) <= 30 < float(lines[-1].split(",")[0])
+
+
+def test_a_cart_client_joining_mid_session_gets_the_header_then_the_next_breaths(rig, host):
+    emu, _ = rig(speed=1000)
+    h = host(emu)
+    start_powered(h)
+    drive(h, [0.3] * 3)
+    late = socket.create_connection(("127.0.0.1", emu.port), timeout=5).makefile("r")
+    assert late.readline() == "t_s,vo2_ml_min,vco2_ml_min\n"
+    time.sleep(0.05)  # registered by now
+    mine = drive(h, [0.3] * 3)
+    theirs = [late.readline() for _ in range(3)]
+    assert theirs == mine
 
 
 def test_command_text_mode_and_sigint():
