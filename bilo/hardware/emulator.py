@@ -270,6 +270,15 @@ class RigEmulator:
     `backend` as the subject. Runs its loop in a background thread between `start` and `stop`
     (or as a context manager); `device` and `url` are ready as soon as it has started.
 
+    What a host must do for the breaths to be those of the direct loop: ``SET p`` before the
+    first ``MODE POWERED`` (the direct loop's ``set_mode(POWERED, p)``), one ``SET`` per breath
+    after reading it, and ``PING`` (never ``SET`` or ``MODE``) to keep the board's watchdog fed
+    while it waits, since an applied ``SET`` or ``MODE`` lets the subject take its next breath.
+
+    Attributes (besides `device`, `url`, `port`): `log`, `commands()`, `breaths`, `counts` (a
+    Counter of everything that happened), `summary()`, `error` (what stopped the loop, if it
+    failed; `__exit__` raises it as `RunError`).
+
     Example::
 
         with RigEmulator(backend, speed=50, faults=FaultPlan(cart_drop=0.1), rng=rng) as emu:
@@ -567,6 +576,8 @@ class RigEmulator:
             and now - self._last_host_s >= WATCHDOG_S
         ):
             self._watchdog_fired = True
+            # Only a powered board steps down: from OFF (vented), UNPOWERED would pressurize
+            # a device that nobody commands.
             if self._mode is BoardMode.POWERED:
                 self.counts["watchdog"] += 1
                 self._record(now, "emulator", "event", "", "watchdog: no host line for 2 s")
