@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import serial
+from hypothesis import given
+from hypothesis import strategies as st
 
 from bilo.backend import Mode
 from bilo.cli import main
@@ -264,6 +266,52 @@ def test_corrupt_line_never_parses(separator):
             else:
                 assert isinstance(protocol.decode_board(bad), protocol.Garbled)
                 assert isinstance(protocol.decode_host(bad), protocol.Garbled)
+
+
+BOARD_MESSAGES = st.one_of(
+    st.builds(protocol.AckSet, st.floats(0.05, 0.95)),
+    st.builds(protocol.AckMode, st.sampled_from(BoardMode)),
+    st.builds(protocol.Pong, st.integers(-(10**6), 10**6)),
+    st.builds(
+        protocol.GaitEvent,
+        st.integers(0, 10**9),
+        st.sampled_from(["L", "R"]),
+        st.sampled_from(["HS", "TO"]),
+    ),
+    st.builds(
+        protocol.Heartbeat, st.integers(0, 10**9), st.sampled_from(BoardMode), st.floats(0, 1)
+    ),
+)
+HOST_COMMANDS = st.one_of(
+    st.builds(protocol.SetOnset, st.floats(0.05, 0.95)),
+    st.builds(protocol.SetMode, st.sampled_from(BoardMode)),
+    st.builds(protocol.Ping, st.integers(0, 10**6)),
+)
+
+
+@given(message=BOARD_MESSAGES, seed=st.integers(0, 2**32))
+def test_a_corrupted_board_line_never_parses(message, seed):
+    bad = corrupt_line(protocol.encode(message), np.random.default_rng(seed), " ")
+    assert isinstance(protocol.decode_board(bad), Garbled)
+
+
+@given(command=HOST_COMMANDS, seed=st.integers(0, 2**32))
+def test_a_corrupted_host_line_never_parses(command, seed):
+    bad = corrupt_line(protocol.encode(command), np.random.default_rng(seed), " ")
+    assert isinstance(protocol.decode_host(bad), Garbled)
+
+
+@given(
+    t=st.floats(0, 1e5),
+    vo2=st.floats(50, 6000),
+    rer=st.floats(0.5, 1.5),
+    seed=st.integers(0, 2**32),
+)
+def test_a_corrupted_cart_line_is_never_a_breath(t, vo2, rer, seed):
+    parser = cart.BreathParser(70)
+    parser.feed(f"{max(t - 3, 0) - 1!r},1000.0,850.0\n")  # a previous breath: h is known
+    bad = corrupt_line(f"{t!r},{vo2!r},{vo2 * rer!r}\n", np.random.default_rng(seed), ",")
+    assert isinstance(parser.feed(bad), cart.Rejected)
 
 
 REASONS = {
