@@ -108,6 +108,16 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         "--board-silent-for", type=float, default=None, metavar="S", help="(default: for good)"
     )
     f.add_argument(
+        "--acks-lost-at",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the board applies SET/MODE but its ACKs are lost (heartbeats go on)",
+    )
+    f.add_argument(
+        "--acks-lost-for", type=float, default=None, metavar="S", help="(default: for good)"
+    )
+    f.add_argument(
         "--stall-at", type=float, default=None, metavar="S", help="no cart lines from cart time S"
     )
     f.add_argument("--stall-for", type=float, default=30.0, metavar="S", help="(default 30)")
@@ -140,6 +150,8 @@ def _faults(args: argparse.Namespace) -> FaultPlan:
         board_error_text=text,
         board_silent_at_s=args.board_silent_at,
         board_silent_for_s=args.board_silent_for,
+        acks_lost_at_s=args.acks_lost_at,
+        acks_lost_for_s=args.acks_lost_for,
         stall_at_s=args.stall_at,
         stall_for_s=args.stall_for,
         glitch_rate=args.glitch_rate,

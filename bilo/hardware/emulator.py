@@ -96,6 +96,9 @@ class FaultPlan:
             replies, no heartbeats, host lines discarded unread (a hung controller).
         board_silent_for_s: how long (simulated s); None: for good. When it comes back, its
             watchdog fires at once if it was POWERED, as it heard nothing for that long.
+        acks_lost_at_s, acks_lost_for_s: board time from which (for how long; None: for good)
+            the board applies SET and MODE but its ACKs never reach the host; heartbeats,
+            which show what it applied, and PONGs still do.
         stall_at_s, stall_for_s: cart time (simulated s) from which no cart line is sent for
             `stall_for_s` (a slipped mask); the breaths in between are lost.
         glitch_rate: probability per breath of one glitch line before the breath's line.
@@ -114,6 +117,8 @@ class FaultPlan:
     board_error_text: str = "pressure-low"
     board_silent_at_s: float | None = None
     board_silent_for_s: float | None = None
+    acks_lost_at_s: float | None = None
+    acks_lost_for_s: float | None = None
     stall_at_s: float | None = None
     stall_for_s: float = 30.0
     glitch_rate: float = 0.0
@@ -127,12 +132,13 @@ class FaultPlan:
                 raise ConfigError(
                     f"{link}_drop + {link}_corrupt must be in [0, 1] (got {drop + corrupt:g})"
                 )
-        for name in ("board_error_at_s", "board_silent_at_s", "stall_at_s"):
+        for name in ("board_error_at_s", "board_silent_at_s", "acks_lost_at_s", "stall_at_s"):
             value = getattr(self, name)
             if value is not None:
                 check_range(name, value, 0, None)
-        if self.board_silent_for_s is not None:
-            check_range("board_silent_for_s", self.board_silent_for_s, 0, None, low_open=True)
+        for name in ("board_silent_for_s", "acks_lost_for_s"):
+            if (value := getattr(self, name)) is not None:
+                check_range(name, value, 0, None, low_open=True)
         check_range("stall_for_s", self.stall_for_s, 0, None, low_open=True)
         check_int("board_error_code", self.board_error_code, 0, 999)
         text = self.board_error_text
@@ -458,6 +464,7 @@ class RigEmulator:
                 "host_lines_garbled": c["host_garbled"],
                 "host_lines_ignored": c["host_ignored"],
                 "board_errors": c["board_errors"],
+                "acks_lost": c["acks_lost"],
                 "watchdog": c["watchdog"],
                 "cart_dropped": c["breath_dropped"],
                 "cart_corrupted": c["breath_corrupted"],
@@ -548,14 +555,14 @@ class RigEmulator:
     # -- the board -------------------------------------------------------------------------
 
     def _silent(self, now: float) -> bool:
-        f = self.faults
-        if f.board_silent_at_s is None:
+        return self._within(now, self.faults.board_silent_at_s, self.faults.board_silent_for_s)
+
+    def _within(self, now: float, at: float | None, length: float | None) -> bool:
+        """Whether the board's clock is in a fault's window [at, at + length)."""
+        if at is None:
             return False
         t = now * self.settings.speed
-        end = (
-            math.inf if f.board_silent_for_s is None else f.board_silent_at_s + f.board_silent_for_s
-        )
-        return f.board_silent_at_s <= t < end
+        return at <= t < at + (math.inf if length is None else length)
 
     def _board_tick(self, now: float) -> None:
         if self._silent(now):
@@ -675,7 +682,7 @@ class RigEmulator:
         if powered and not self._drive(now, Mode.POWERED, q, apply=True):
             return
         self._p = q
-        self._board_send(now, protocol.AckSet(q))
+        self._ack(now, protocol.AckSet(q))
         self._host_replied(now)
 
     def _on_mode(self, now: float, mode: BoardMode) -> None:
@@ -684,7 +691,7 @@ class RigEmulator:
         if (first or target is not self._backend_mode) and not self._drive(now, target, self._p):
             return
         self._mode = mode
-        self._board_send(now, protocol.AckMode(mode))
+        self._ack(now, protocol.AckMode(mode))
         if first:
             self._start_session(now)
         else:
@@ -692,6 +699,14 @@ class RigEmulator:
         if self._state is _State.ENDED and mode is not BoardMode.POWERED:
             # The host closed its session safely: let the ACK reach it, then stop.
             self._end_s = min(self._end_s, now + _END_ACK_GRACE_S)
+
+    def _ack(self, now: float, message: protocol.AckSet | protocol.AckMode) -> None:
+        f = self.faults
+        if self._within(now, f.acks_lost_at_s, f.acks_lost_for_s):
+            self.counts["acks_lost"] += 1
+            self._record(now, "board", "out", protocol.encode(message), "dropped")
+            return
+        self._board_send(now, message)
 
     def _drive(self, now: float, mode: Mode, p: float, *, apply: bool = False) -> bool:
         """Tell the backend; False (and ERR 2 to the host) if it refuses the setting."""

@@ -424,6 +424,23 @@ def test_a_board_silent_for_over_2_s_comes_back_unpowered(rig, host):
     assert emu.summary()["faults"]["watchdog"] == 1
 
 
+def test_lost_acks_leave_the_board_applying_and_heartbeating(rig, host):
+    emu, backend = rig(speed=50, faults=FaultPlan(acks_lost_at_s=0.0, acks_lost_for_s=40.0))
+    h = host(emu)
+    start_powered(h, "0.2500")
+    h.send("PING 3")
+    h.wait_board(is_(protocol.Pong))
+    h.drain()
+    hb = protocol.decode_board(h.wait_board(is_(protocol.Heartbeat)))
+    assert (hb.mode, hb.p) == (BoardMode.POWERED, 0.25)  # applied, never acknowledged
+    assert backend.calls[0] == ("set_mode", Mode.POWERED, {"onset": 0.25})
+    assert emu.summary()["faults"]["acks_lost"] == 2
+    while emu.board_time_s() < 41:
+        time.sleep(0.01)
+    h.send("SET 0.2600")
+    assert h.wait_board(is_(protocol.AckSet)) == "ACK SET 0.2600\n"
+
+
 def test_serial_drops_are_seeded_per_direction(rig, host):
     def pings(fault_seed):
         emu, _ = rig(speed=50, faults=FaultPlan(serial_drop=0.3), fault_seed=fault_seed)
