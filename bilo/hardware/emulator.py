@@ -355,11 +355,16 @@ class RigEmulator:
         """Open the pty and the TCP port and start the loop; returns self."""
         if self._thread is not None:
             raise RunError("the rig emulator was already started")
+        try:
+            self._server = socket.create_server(("127.0.0.1", self.settings.port))
+        except OSError as exc:
+            raise RunError(
+                f"the cart cannot listen on 127.0.0.1:{self.settings.port}: {exc}"
+            ) from exc
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
         self.device = os.ttyname(self._slave)
-        self._server = socket.create_server(("127.0.0.1", self.settings.port))
         self._server.setblocking(False)
         self.port = int(self._server.getsockname()[1])
         self.url = f"tcp://127.0.0.1:{self.port}"

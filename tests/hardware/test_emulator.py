@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from bilo.backend import Mode
 from bilo.cli import main
-from bilo.errors import ConfigError
+from bilo.errors import ConfigError, RunError
 from bilo.hardware import cart, protocol
 from bilo.hardware.emulator import GLITCH_KINDS, FaultPlan, RigSettings, corrupt_line
 from bilo.hardware.protocol import BoardMode, Garbled
@@ -488,6 +488,12 @@ def test_fault_plan_and_settings_validate_their_fields():
         RigSettings(speed=0)
     with pytest.raises(ConfigError, match="mass"):
         RigSettings(mass_kg=5)
+
+
+def test_a_busy_port_is_a_clear_failure(rig):
+    emu, _ = rig(speed=50)
+    with pytest.raises(RunError, match=f"127.0.0.1:{emu.port}"):
+        rig(port=emu.port)
 
 
 def test_stop_releases_the_pty_and_the_port(rig, host):
