@@ -32,12 +32,10 @@ wall-clock timing), and the host-to-board faults only on the sequence of host li
 import contextlib
 import dataclasses
 import enum
-import fcntl
 import math
 import os
 import selectors
 import socket
-import struct
 import termios
 import threading
 import time
@@ -66,9 +64,6 @@ GLITCH_KINDS = ("repeat", "zero", "absurd", "out-of-order", "empty", "partial")
 # ('_' is not among them: Python's float() accepts "1_0".)
 JUNK = "#%&*?~@!^$"
 ABSURD_FACTOR = 40.0
-# When this much board output waits unread in the pty, nobody is listening: drop it, as a board
-# talking to an unplugged cable would, so that a host opening the port later gets fresh lines.
-_PTY_BACKLOG_BYTES = 8192
 _CART_BACKLOG_BYTES = 1 << 20
 _MAX_LINE_BYTES = 512
 _END_ACK_GRACE_S = 0.5
@@ -754,22 +749,22 @@ class RigEmulator:
         self.counts["board_lines"] += 1
         self._record(now, "board", "out", line, fate)
         data = line.encode("ascii", errors="replace")
-        if self._pty_backlog() + len(data) > _PTY_BACKLOG_BYTES:
+        if self._pty_write(data) < len(data):
+            # The pty is full: nobody has read the board for a while. Drop what waits unread
+            # (whole lines, the cut end of this one included), as a board talking to an
+            # unplugged cable would, so that a host reading again gets fresh lines.
             termios.tcflush(self._slave, termios.TCIFLUSH)
             self.counts["pty_flushes"] += 1
             self._record(now, "emulator", "event", "", "nobody reading the board: output flushed")
-        try:
-            written = os.write(self._master, data)
-        except BlockingIOError:
-            written = 0
-        if written < len(data):
-            self.counts["pty_lost"] += 1
-            self._record(now, "emulator", "event", line, "pty full: line lost")
+            if self._pty_write(data) < len(data):
+                self.counts["pty_lost"] += 1
+                self._record(now, "emulator", "event", line, "pty full: line lost")
 
-    def _pty_backlog(self) -> int:
-        raw = fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
-        count: int = struct.unpack("i", raw)[0]
-        return count
+    def _pty_write(self, data: bytes) -> int:
+        try:
+            return os.write(self._master, data)
+        except BlockingIOError:
+            return 0
 
     # -- the cart --------------------------------------------------------------------------
 

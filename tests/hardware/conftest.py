@@ -122,7 +122,7 @@ def rig() -> Iterator[Callable[..., tuple[RigEmulator, RecordingBackend]]]:
             backend,
             faults=faults,
             rng=np.random.default_rng(fault_seed),
-            settings=RigSettings(**settings),  # type: ignore[arg-type]
+            settings=RigSettings(**settings),
         )
         started.append(emu.start())
         return emu, backend

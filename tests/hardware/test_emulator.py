@@ -490,6 +490,16 @@ def test_fault_plan_and_settings_validate_their_fields():
         RigSettings(mass_kg=5)
 
 
+def test_output_nobody_reads_is_flushed_whole_lines_at_a_time(rig, host):
+    emu, _ = rig(speed=1000)  # about 2000 gait events a second once walking
+    h = host(emu)
+    start_powered(h)
+    time.sleep(1.0)  # not reading the board
+    lines = [line for _, line in h.board_lines(0.1)]
+    assert emu.counts["pty_flushes"] >= 1 and emu.counts["pty_lost"] == 0
+    assert lines and all(not isinstance(protocol.decode_board(x), Garbled) for x in lines)
+
+
 def test_a_busy_port_is_a_clear_failure(rig):
     emu, _ = rig(speed=50)
     with pytest.raises(RunError, match=f"127.0.0.1:{emu.port}"):
