@@ -16,13 +16,15 @@ import serial
 from hypothesis import given
 from hypothesis import strategies as st
 
-from bilo.backend import Mode
+from bilo.backend import Backend, Breath, Mode
 from bilo.cli import main
 from bilo.errors import ConfigError, RunError
 from bilo.hardware import cart, protocol
 from bilo.hardware.emulator import GLITCH_KINDS, FaultPlan, RigSettings, corrupt_line
 from bilo.hardware.protocol import BoardMode, Garbled
-from bilo.session import RunSpec, make_backend
+from bilo.loop import optimize
+from bilo.records import RecordWriter, read_records
+from bilo.session import RunSpec, make_backend, make_optimizer, start_setting
 
 BILO = str(Path(sys.executable).with_name("bilo"))
 
@@ -182,6 +184,57 @@ def test_the_same_subject_and_seed_breathe_as_through_the_direct_backend(rig, ho
         direct.apply({"onset": protocol.quantize(p)})
     assert [b.t_s for b in received] == [b.t_s for b in expected]
     assert max(abs(r.y - e.y) for r, e in zip(received, expected, strict=True)) < 1e-9
+    assert emu.summary()["faults"]["gate_timeouts"] == 0
+
+
+class MiniHost(Backend):
+    """The least a hardware backend does: SET/MODE on the serial line, breaths from the cart."""
+
+    def __init__(self, emu):
+        self.emu = emu
+        self.serial = serial.Serial(emu.device, 115200, timeout=0)
+        self.stream = socket.create_connection(("127.0.0.1", emu.port), timeout=5).makefile("r")
+        self.stream.readline()
+        self.parser = cart.BreathParser(emu.mass_kg)
+        self.rejected = []
+
+    @property
+    def subject(self):
+        return self.emu.backend.subject
+
+    def set_mode(self, mode, setting=None):
+        self.serial.write(f"SET {setting['onset']:.4f}\nMODE POWERED\n".encode())
+
+    def apply(self, setting):
+        self.serial.write(f"SET {setting['onset']:.4f}\n".encode())
+
+    def next_breath(self):
+        while True:
+            r = self.parser.feed(self.stream.readline())
+            if isinstance(r, cart.CartBreath):
+                return Breath(r.t_s, r.h_s, r.y)
+            self.rejected.append(r.reason)
+
+
+def test_a_whole_session_through_the_emulator_makes_the_direct_loops_decisions(rig, tmp_path):
+    # Subject 2 with seed 5 has no breath a cart would call implausible (see the report).
+    spec = RunSpec(backend="analytic", subject=2, seed=5, minutes=50)
+    start = start_setting(spec)
+
+    def session(backend, name):
+        optimizer = make_optimizer(spec, make_backend(spec), start)
+        with RecordWriter(tmp_path / name) as writer:
+            optimize(optimizer, backend, 50 * 60.0, writer)
+        return [(r["t_s"], r["p_i"], r["p_k"]) for r in read_records(tmp_path / name)]
+
+    direct = session(make_backend(spec), "direct.jsonl")
+    emu, _ = rig(subject=2, seed=5, speed=100_000, gait_events=False)
+    host = MiniHost(emu)
+    emulated = session(host, "emulated.jsonl")
+    assert host.rejected == ["first breath: no previous timestamp for h"]
+    assert len(emulated) == len(direct) > 900
+    assert [r[1:] for r in emulated] == [r[1:] for r in direct]  # every p_i and p_k, exactly
+    assert np.allclose([r[0] for r in emulated], [r[0] for r in direct], rtol=0, atol=1e-9)
     assert emu.summary()["faults"]["gate_timeouts"] == 0
 
 
