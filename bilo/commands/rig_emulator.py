@@ -57,7 +57,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="T",
-        help="stop after T minutes of cart time (default: run until interrupted)",
+        help="stop after the first breath past T minutes of cart time (default: when killed)",
     )
     parser.add_argument(
         "--gate-timeout",
@@ -90,7 +90,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
             metavar="F",
             help=f"corrupt F of {link} lines (cut or garbled)",
         )
-    f.add_argument("--board-error-at", type=float, default=None, metavar="S")
+    f.add_argument(
+        "--board-error-at", type=float, default=None, metavar="S", help="the board sends an ERR"
+    )
     f.add_argument(
         "--board-error",
         default="3 pressure-low",
