@@ -12,6 +12,7 @@ import json
 import signal
 import sys
 import threading
+from pathlib import Path
 from types import FrameType
 
 import numpy as np
@@ -72,6 +73,13 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         default=2.0,
         metavar="S",
         help="wall seconds the board keeps answering after the last breath (default 2)",
+    )
+    parser.add_argument(
+        "--breaths-file",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="also append the cart's lines to this new file (for a host reading file:PATH)",
     )
     parser.add_argument(
         "--no-gait-events", action="store_true", help="send no EVT heel-strike/toe-off lines"
@@ -172,6 +180,7 @@ def _settings(args: argparse.Namespace) -> RigSettings:
         gate_timeout_s=args.gate_timeout,
         linger_s=args.linger,
         gait_events=not args.no_gait_events,
+        breaths_file=args.breaths_file,
         keep_log=False,
     )
 
@@ -179,10 +188,14 @@ def _settings(args: argparse.Namespace) -> RigSettings:
 def _announce(emu: RigEmulator, as_json: bool) -> None:
     if as_json:
         ready = {"device": emu.device, "breaths": emu.url, "mass_kg": emu.mass_kg}
+        if emu.settings.breaths_file is not None:
+            ready["breaths_file"] = f"file:{emu.settings.breaths_file}"
         sys.stdout.write(json.dumps(ready) + "\n")
     else:
         sys.stdout.write(
-            f"rig emulator ready: board on {emu.device}, cart on {emu.url}\n"
+            f"rig emulator ready: board on {emu.device}, cart on {emu.url}"
+            + (f" and file:{emu.settings.breaths_file}" if emu.settings.breaths_file else "")
+            + "\n"
             f"  bilo run --backend hardware --port {emu.device} --breaths {emu.url} "
             f"--mass {emu.mass_kg:g}\n"
         )

@@ -43,7 +43,8 @@ import tty
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -168,6 +169,8 @@ class RigSettings:
             closing MODE); it stops sooner, shortly after acknowledging MODE OFF or UNPOWERED.
         gait_events: send ``EVT`` heel-strike and toe-off lines once the session has started.
         keep_log: keep every line in `RigEmulator.log` (tests); counts are kept regardless.
+        breaths_file: also append the cart's lines to this file, flushed line by line (for a
+            host reading ``file:PATH``, as from a cart's software that logs to disk).
     """
 
     speed: float = 1.0
@@ -180,6 +183,7 @@ class RigSettings:
     linger_s: float = 2.0
     gait_events: bool = True
     keep_log: bool = True
+    breaths_file: Path | None = None
 
     def __post_init__(self) -> None:
         check_range("speed", self.speed, 0, 1e6, low_open=True)
@@ -343,6 +347,7 @@ class RigEmulator:
         self._last_t = 0.0
         self._end_s = math.inf
         self._clients: list[_Client] = []
+        self._file: TextIO | None = None
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -356,6 +361,14 @@ class RigEmulator:
             raise RunError(
                 f"the cart cannot listen on 127.0.0.1:{self.settings.port}: {exc}"
             ) from exc
+        if self.settings.breaths_file is not None:
+            try:
+                self._file = self.settings.breaths_file.open("x", encoding="ascii")
+            except OSError as exc:
+                self._server.close()
+                raise RunError(f"cannot create the breaths file: {exc}") from exc
+            self._file.write(",".join(cart.HEADER) + "\n")
+            self._file.flush()
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
@@ -520,6 +533,8 @@ class RigEmulator:
         self._clients.clear()
         self._selector.close()
         self._server.close()
+        if self._file is not None:
+            self._file.close()
         for fd in (self._master, self._slave):
             with contextlib.suppress(OSError):
                 os.close(fd)
@@ -830,6 +845,9 @@ class RigEmulator:
         self._record(now, "cart", "out", line, fate)
         for client in list(self._clients):
             self._queue(client, line)
+        if self._file is not None:
+            self._file.write(line)
+            self._file.flush()
 
     def _format(self, t: float, vo2: float, vco2: float) -> str:
         d = self.settings.decimals

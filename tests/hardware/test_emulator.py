@@ -553,6 +553,17 @@ def test_output_nobody_reads_is_flushed_whole_lines_at_a_time(rig, host):
     assert lines and all(not isinstance(protocol.decode_board(x), Garbled) for x in lines)
 
 
+def test_the_cart_can_also_append_to_a_file(rig, host, tmp_path):
+    path = tmp_path / "breaths.csv"
+    emu, _ = rig(speed=1000, breaths_file=path, faults=FaultPlan(glitch_rate=0.5))
+    h = host(emu)
+    lines = [h.header, start_powered(h), *drive(h, [0.3] * 8)]
+    emu.stop()
+    assert path.read_text().splitlines(keepends=True)[: len(lines)] == lines
+    with pytest.raises(RunError, match="breaths file"):
+        rig(breaths_file=path)  # never appends to an old session's file
+
+
 def test_a_busy_port_is_a_clear_failure(rig):
     emu, _ = rig(speed=50)
     with pytest.raises(RunError, match=f"127.0.0.1:{emu.port}"):
