@@ -323,6 +323,7 @@ class RigEmulator:
         self.error: BaseException | None = None
         self._stopped_by = "running"
         self._t0 = 0.0
+        self._wall_end_s = 0.0
         self.device = ""  # the board's serial device, once started
         self.url = ""  # the cart's stream, ``tcp://127.0.0.1:PORT``, once started
         self.port = 0
@@ -462,7 +463,7 @@ class RigEmulator:
             "breaths_taken": c["breaths_taken"],
             "breaths_sent": c["breath_ok"],
             "simulated_s": self._last_t,
-            "wall_s": self._now(),
+            "wall_s": self._wall_end_s if self._done.is_set() else self._now(),
             "lines_received": c["host_lines"],
             "board_lines_sent": c["board_lines"],
             "cart_lines_sent": c["cart_lines"],
@@ -521,6 +522,7 @@ class RigEmulator:
             self._stopped_by = "error"
         finally:
             self._close()
+            self._wall_end_s = self._now()
             self._done.set()
 
     def _close(self) -> None:
