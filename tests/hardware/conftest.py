@@ -24,13 +24,13 @@ class RecordingBackend(Backend):
     def subject(self) -> SubjectInfo:
         return self.inner.subject
 
-    def set_mode(self, mode: Mode, setting: Setting | None = None) -> None:
+    def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
         self.calls.append(("set_mode", mode, None if setting is None else dict(setting)))
-        self.inner.set_mode(mode, setting)
+        return self.inner.set_mode(mode, setting)
 
-    def apply(self, setting: Setting) -> None:
+    def apply(self, setting: Setting) -> Setting:
         self.calls.append(("apply", None, dict(setting)))
-        self.inner.apply(setting)
+        return self.inner.apply(setting)
 
     def next_breath(self) -> Breath:
         self.calls.append(("next_breath", None, None))

@@ -204,9 +204,11 @@ class MiniHost(Backend):
 
     def set_mode(self, mode, setting=None):
         self.serial.write(f"SET {setting['onset']:.4f}\nMODE POWERED\n".encode())
+        return setting
 
     def apply(self, setting):
         self.serial.write(f"SET {setting['onset']:.4f}\n".encode())
+        return setting
 
     def next_breath(self):
         while True:
@@ -222,7 +224,7 @@ def test_a_whole_session_through_the_emulator_makes_the_direct_loops_decisions(r
     start = start_setting(spec)
 
     def session(backend, name):
-        optimizer = make_optimizer(spec, make_backend(spec), start)
+        optimizer = make_optimizer(spec, start, make_backend(spec).subject.tau_s)
         with RecordWriter(tmp_path / name) as writer:
             optimize(optimizer, backend, 50 * 60.0, writer)
         return [(r["t_s"], r["p_i"], r["p_k"]) for r in read_records(tmp_path / name)]
