@@ -20,7 +20,7 @@ import numpy as np
 from bilo.command import Command, Result
 from bilo.commands.common import add_backend
 from bilo.errors import ConfigError
-from bilo.hardware.emulator import GLITCH_KINDS, FaultPlan, RigEmulator, RigSettings
+from bilo.hardware.emulator import GLITCH_KINDS, EmulatorSettings, FaultPlan, RigEmulator
 from bilo.progress import Progress
 from bilo.session import RunSpec, make_backend
 
@@ -169,8 +169,8 @@ def _faults(args: argparse.Namespace) -> FaultPlan:
     )
 
 
-def _settings(args: argparse.Namespace) -> RigSettings:
-    return RigSettings(
+def _settings(args: argparse.Namespace) -> EmulatorSettings:
+    return EmulatorSettings(
         speed=args.speed,
         port=args.port,
         mass_kg=args.mass,

@@ -150,7 +150,7 @@ class FaultPlan:
 
 
 @dataclass(frozen=True)
-class RigSettings:
+class EmulatorSettings:
     """How the emulator runs, apart from its faults.
 
     Attributes:
@@ -299,12 +299,12 @@ class RigEmulator:
         speed: float | None = None,
         faults: FaultPlan | None = None,
         rng: np.random.Generator | None = None,
-        settings: RigSettings | None = None,
+        settings: EmulatorSettings | None = None,
     ) -> None:
-        """`settings` gives every option (default `RigSettings()`); `speed`, if given, replaces
+        """`settings` gives every option (default `EmulatorSettings()`); `speed`, if given, replaces
         its speed. `rng` draws the faults (default: seed 0)."""
         self.backend = backend
-        self.settings = settings if settings is not None else RigSettings()
+        self.settings = settings if settings is not None else EmulatorSettings()
         if speed is not None:
             self.settings = dataclasses.replace(self.settings, speed=speed)
         self.faults = faults if faults is not None else FaultPlan()

@@ -9,7 +9,7 @@ import pytest
 import serial
 
 from bilo.backend import Backend, Breath, Mode, Setting, SubjectInfo
-from bilo.hardware.emulator import FaultPlan, RigEmulator, RigSettings
+from bilo.hardware.emulator import EmulatorSettings, FaultPlan, RigEmulator
 from bilo.session import RunSpec, make_backend
 
 
@@ -122,7 +122,7 @@ def rig() -> Iterator[Callable[..., tuple[RigEmulator, RecordingBackend]]]:
             backend,
             faults=faults,
             rng=np.random.default_rng(fault_seed),
-            settings=RigSettings(**settings),
+            settings=EmulatorSettings(**settings),
         )
         started.append(emu.start())
         return emu, backend

@@ -20,7 +20,7 @@ from bilo.backend import Backend, Breath, Mode
 from bilo.cli import main
 from bilo.errors import ConfigError, RunError
 from bilo.hardware import cart, protocol
-from bilo.hardware.emulator import GLITCH_KINDS, FaultPlan, RigSettings, corrupt_line
+from bilo.hardware.emulator import GLITCH_KINDS, EmulatorSettings, FaultPlan, corrupt_line
 from bilo.hardware.protocol import BoardMode, Garbled
 from bilo.loop import optimize
 from bilo.records import RecordWriter, read_records
@@ -540,9 +540,9 @@ def test_fault_plan_and_settings_validate_their_fields():
     with pytest.raises(ConfigError, match="glitch_kinds"):
         FaultPlan(glitch_kinds=("cough",))
     with pytest.raises(ConfigError, match="speed"):
-        RigSettings(speed=0)
+        EmulatorSettings(speed=0)
     with pytest.raises(ConfigError, match="mass"):
-        RigSettings(mass_kg=5)
+        EmulatorSettings(mass_kg=5)
 
 
 def test_output_nobody_reads_is_flushed_whole_lines_at_a_time(rig, host):
