@@ -204,3 +204,37 @@ def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
     assert summary["completed"] and after[-1]["t_s"] > 6 * 60 - 15
     assert after[len(before)]["resumed"]
     assert [r["breath"] for r in after] == list(range(1, len(after) + 1))
+
+
+def test_ctrl_c_unpowers_the_board_and_keeps_the_record(rig, tmp_path):
+    emu, _ = rig(subject=1, seed=3, speed=40.0, gait_events=False)
+    out = tmp_path / "hw"
+    argv = [
+        BILO,
+        "run",
+        "--backend",
+        "hardware",
+        "--port",
+        emu.device,
+        "--breaths",
+        emu.url,
+        "--mass",
+        str(emu.mass_kg),
+        "--minutes",
+        "30",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    path = out / records.BREATHS
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 10_000):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "interrupted" in err
+    assert emu.commands()[-1] == proto.SetMode(proto.BoardMode.UNPOWERED)
+    summary = json.loads((out / records.SUMMARY).read_text())
+    rows = _check_records(out, emu)
+    assert summary["completed"] is False and summary["breaths"] == len(rows)
