@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from bilo import records
+from bilo import records, sscm
 from bilo.errors import ConfigError
 from bilo.sensor import FloatArray, propagate
 
@@ -31,6 +31,13 @@ def _pyplot() -> Any:
 
 def _load(path: Path) -> Any:
     return json.loads(path.read_text()) if path.exists() else None
+
+
+def _save(plt: Any, fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def kind_of(folder: Path) -> str:
@@ -111,10 +118,7 @@ def plot_run(folder: Path) -> list[Path]:
     bottom.set_xlabel("time (min)")
     bottom.set_ylabel("onset p (fraction of stride)")
     bottom.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    breaths_png = folder / "breaths.png"
-    fig.savefig(breaths_png, dpi=110)
-    plt.close(fig)
+    breaths_png = _save(plt, fig, folder / "breaths.png")
     return [breaths_png, _plot_fits(folder, rows, summary, truth)]
 
 
@@ -170,10 +174,7 @@ def _plot_fits(
     ax.set_ylabel("metabolic power (W/kg, net)" if truth is not None else "W/kg, gross")
     ax.set_title("gradient fits on the ground truth")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = folder / "fits.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = _save(plt, fig, folder / "fits.png")
     return path
 
 
@@ -208,15 +209,11 @@ def plot_sscm(folder: Path) -> list[Path]:
         f"steady-state cost mapping, subject {summary['subject']} (numbers: order of conditions)"
     )
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    costs_png = folder / "sscm_costs.png"
-    fig.savefig(costs_png, dpi=110)
-    plt.close(fig)
+    costs_png = _save(plt, fig, folder / "sscm_costs.png")
 
-    t_min = _column(rows, "t_s") / 60.0
-    y, h = _column(rows, "y"), _column(rows, "h_s")
-    condition = np.array([r["condition"] for r in rows])
-    means = _condition_means(rows, condition)
+    data = sscm.data_from_records(rows)
+    t_min, y, h, condition = data.t_s / 60.0, data.y, data.h_s, data.condition
+    means = sscm.condition_means(data)
     fig, ax = plt.subplots(figsize=(11, 5))
     ax.plot(t_min, y, ".", ms=3, color="tab:blue", alpha=0.5, label="measured breaths $\\hat y_i$")
     ax.step(
@@ -245,21 +242,8 @@ def plot_sscm(folder: Path) -> list[Path]:
     ax.set_xlabel("time (min)")
     ax.set_ylabel("metabolic power (W/kg, gross)")
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    breaths_png = folder / "sscm_breaths.png"
-    fig.savefig(breaths_png, dpi=110)
-    plt.close(fig)
+    breaths_png = _save(plt, fig, folder / "sscm_breaths.png")
     return [costs_png, breaths_png]
-
-
-def _condition_means(rows: list[dict[str, Any]], condition: np.ndarray) -> FloatArray:
-    t, y = _column(rows, "t_s"), _column(rows, "y")
-    means = np.empty(condition.max() + 1)
-    for c in range(means.size):
-        inside = condition == c
-        end = t[inside].max()
-        means[c] = y[inside & (t > end - 180.0)].mean()
-    return means
 
 
 def plot_study(folder: Path) -> Path:
@@ -287,8 +271,5 @@ def plot_study(folder: Path) -> Path:
     ax.set_ylabel("|p_k - p_optimum| (fraction of stride)")
     ax.set_title(f"study: {study['subjects']} subjects on {study['backend']}")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = folder / "study_error.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = _save(plt, fig, folder / "study_error.png")
     return path

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from bilo import sscm
 from bilo.errors import ConfigError
 from bilo.sensor import propagate
 
@@ -170,15 +171,9 @@ def record_sscm(
 
     _style(stream)
     columns = _Columns(stream)
-    condition = np.array([r["condition"] for r in rows])
-    t = np.array([r["t_s"] for r in rows])
-    y = np.array([r["y"] for r in rows])
-    means = np.array(
-        [
-            y[(condition == k) & (t > t[condition == k].max() - 180.0)].mean()
-            for k in range(condition.max() + 1)
-        ]
-    )
+    data = sscm.data_from_records(rows)
+    condition, t = data.condition, data.t_s
+    means = sscm.condition_means(data)
     for row, mean in zip(rows, means[condition], strict=True):
         columns.add("breaths/measured", row["t_s"], row["y"])
         columns.add("sscm/condition_mean", row["t_s"], float(mean))

@@ -11,8 +11,9 @@ The subject's tau and :math:`\bar y_1` (eq. 14) minimise
 eq. 1 driven by each breath's condition mean, from a free first value :math:`\bar y_1`.
 """
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -68,6 +69,20 @@ def condition_means(data: ProtocolData, window_s: float = AVERAGE_S) -> FloatArr
             raise ConfigError(f"condition {index} has no breaths in its last {window_s:g} s")
         means[index] = data.y[mask].mean()
     return means
+
+
+def data_from_records(rows: Sequence[Mapping[str, Any]]) -> ProtocolData:
+    """A protocol's breaths as read back from its ``breaths.jsonl``."""
+    t = np.array([r["t_s"] for r in rows], dtype=float)
+    condition = np.array([r["condition"] for r in rows], dtype=int)
+    ends = np.array([t[condition == c].max() for c in range(condition.max() + 1)])
+    return ProtocolData(
+        t_s=t,
+        h_s=np.array([r["h_s"] for r in rows], dtype=float),
+        y=np.array([r["y"] for r in rows], dtype=float),
+        condition=condition,
+        ends_s=ends,
+    )
 
 
 def fit_cubic(p: ArrayLike, x_bar: ArrayLike) -> FloatArray:

@@ -157,10 +157,8 @@ def test_the_emulator_killed_mid_run(rig, tmp_path):
     assert log[-1].get("event") == "closed"
 
 
-def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
-    emu, _ = rig(subject=1, seed=3, speed=40.0, gait_events=False)
-    out = tmp_path / "hw"
-    spec = _spec(emu, 1, 3, 6.0, out, **FAST)
+def _host(emu, out, *extra):
+    """`bilo run` on the emulated rig in a subprocess, once it has recorded some breaths."""
     argv = [
         BILO,
         "run",
@@ -172,6 +170,26 @@ def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
         emu.url,
         "--mass",
         str(emu.mass_kg),
+        "--quiet",
+        "--out",
+        str(out),
+        *extra,
+    ]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    path = out / records.BREATHS
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 10_000):
+        time.sleep(0.05)
+    return proc
+
+
+def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
+    emu, _ = rig(subject=1, seed=3, speed=40.0, gait_events=False)
+    out = tmp_path / "hw"
+    spec = _spec(emu, 1, 3, 6.0, out, **FAST)
+    proc = _host(
+        emu,
+        out,
         "--start",
         str(spec.start),
         "--tau",
@@ -184,18 +202,10 @@ def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
         "6",
         "--breath-timeout",
         "1.5",
-        "--quiet",
-        "--out",
-        str(out),
-    ]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 30
-    path = out / records.BREATHS
-    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 20_000):
-        time.sleep(0.05)
+    )
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = list(records.read_records(path))
+    before = list(records.read_records(out / records.BREATHS))
     time.sleep(2.5)  # the board's own watchdog unpowers the device
     assert emu.board_mode is proto.BoardMode.UNPOWERED
     summary = resume(out, {"port": emu.device, "breaths": emu.url})
@@ -209,28 +219,7 @@ def test_the_host_killed_mid_run_then_resumed(rig, tmp_path):
 def test_ctrl_c_unpowers_the_board_and_keeps_the_record(rig, tmp_path):
     emu, _ = rig(subject=1, seed=3, speed=40.0, gait_events=False)
     out = tmp_path / "hw"
-    argv = [
-        BILO,
-        "run",
-        "--backend",
-        "hardware",
-        "--port",
-        emu.device,
-        "--breaths",
-        emu.url,
-        "--mass",
-        str(emu.mass_kg),
-        "--minutes",
-        "30",
-        "--quiet",
-        "--out",
-        str(out),
-    ]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    path = out / records.BREATHS
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 10_000):
-        time.sleep(0.05)
+    proc = _host(emu, out, "--minutes", "30")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and "interrupted" in err
