@@ -214,26 +214,15 @@ def test_sscm_command(tmp_path, capsys):
     assert abs(r["p_optimum"] - exact["p_optimum"]) < 0.15
 
 
+def _study(capsys, out, *extra):
+    argv = ["study", "--backend", "analytic", "--json", "--quiet", "--out", str(out), *extra]
+    return _json(capsys, argv)
+
+
 def test_study_is_the_same_whatever_the_workers(tmp_path, capsys):
     def study(workers, name):
-        return _json(
-            capsys,
-            [
-                "study",
-                "--backend",
-                "analytic",
-                "--subjects",
-                "6",
-                "--minutes",
-                "20",
-                "--workers",
-                str(workers),
-                "--json",
-                "--quiet",
-                "--out",
-                str(tmp_path / name),
-            ],
-        )
+        args = ("--subjects", "6", "--minutes", "20", "--workers", str(workers))
+        return _study(capsys, tmp_path / name, *args)
 
     one, two = study(1, "one"), study(2, "two")
     keys = {
@@ -317,26 +306,8 @@ def test_study_on_ray_matches_local(tmp_path, capsys):
     pytest.importorskip("ray")
 
     def study(executor, name):
-        return _json(
-            capsys,
-            [
-                "study",
-                "--backend",
-                "analytic",
-                "--subjects",
-                "4",
-                "--minutes",
-                "10",
-                "--executor",
-                executor,
-                "--workers",
-                "2",
-                "--json",
-                "--quiet",
-                "--out",
-                str(tmp_path / name),
-            ],
-        )
+        args = ("--subjects", "4", "--minutes", "10", "--executor", executor, "--workers", "2")
+        return _study(capsys, tmp_path / name, *args)
 
     local, distributed = study("local", "local"), study("ray", "ray")
     strip = lambda runs: [{k: v for k, v in r.items() if k not in TIMING} for r in runs]  # noqa: E731
