@@ -99,6 +99,9 @@ def optimize(
     names = optimizer.parameters
     start = optimizer.recommendation.copy()
     empty_decision = dict.fromkeys(optimizer.decision_keys)
+    clash = (set(optimizer.state()) | set(empty_decision)) & _LOOP_KEYS
+    if clash:
+        raise RunError(f"optimizer {optimizer.name!r} reports state under reserved names {clash}")
     if progress:
         progress.start(optimizer.name, t_end_s / 60.0, "min")
     t0: float | None = None
@@ -125,11 +128,6 @@ def optimize(
             optimizer.interrupted()
         decision = optimizer.tell(setting, breath.h_s, breath.y)
         state = optimizer.state()
-        clash = (set(state) | set(empty_decision)) & _LOOP_KEYS
-        if clash:
-            raise RunError(
-                f"optimizer {optimizer.name!r} reports state under reserved names {clash}"
-            )
         record = {
             "breath": writer.count + 1,
             "t_s": t_rel,
