@@ -6,7 +6,7 @@ import pytest
 from bilo import records
 from bilo.backend import BackendRequest
 from bilo.backends.analytic import create
-from bilo.errors import ConfigError
+from bilo.errors import ConfigError, RunError
 from bilo.loop import optimize
 from bilo.optimizers.koller import KollerOptimizer, KollerSettings
 
@@ -55,3 +55,14 @@ def test_prepare_dir_refuses_a_used_folder(tmp_path):
     with pytest.raises(ConfigError, match="not empty"):
         records.prepare_dir(tmp_path / "x")
     assert records.prepare_dir(tmp_path / "new" / "run").is_dir()
+
+
+def test_an_optimizer_may_not_overwrite_the_loops_fields(tmp_path):
+    class Clashing(KollerOptimizer):
+        def state(self):
+            return {**super().state(), "y": 0.0}
+
+    backend = create(BackendRequest(subject=0, seed=0))
+    opt = Clashing(KollerSettings(), p_start=0.3)
+    with records.RecordWriter(tmp_path / "b.jsonl") as writer, pytest.raises(RunError, match="'y'"):
+        optimize(opt, backend, 60.0, writer)
