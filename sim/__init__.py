@@ -1,0 +1,1 @@
+"""The MuJoCo physics testbed: the simulated subjects, their walker, sensing and metabolics."""

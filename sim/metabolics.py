@@ -1,0 +1,109 @@
+"""Instantaneous metabolic power of the simulated person from its own joint mechanics.
+
+Gross power = standing power + sum over joints of  max(P_ce, 0) / ETA_POSITIVE
+                                                  + max(-P_ce, 0) / ETA_NEGATIVE
+
+* ETA_POSITIVE = 0.25 and ETA_NEGATIVE = 1.2 (the efficiencies of positive and negative muscle
+  work, Margaria 1976 "Biomechanics and Energetics of Muscular Exercise", as used by Donelan,
+  Kram and Kuo 2002, J Exp Biol 205:3717-3727).
+* Series elasticity at the ankle, physically: the plantarflexor moment is carried by a tendon
+  (the Achilles) modelled as a rotational spring in series with the contractile element; the
+  contractile element's work is the joint's work plus the change of the tendon's stored energy,
+  W_ce = W_joint + d(tau^2 / (2 k)), so the push-off energy the tendon stored during midstance
+  dorsiflexion costs nothing when it is returned. k = F'/r^2 per kg of body mass from an
+  Achilles tendon stiffness of about 180 N/mm (Lichtwark and Wilson 2005, J Exp Biol
+  208:4715-4725, in vivo during walking and hopping) and a 5 cm plantarflexor moment arm
+  (Maganaris, Baltzopoulos and Sargeant 1998, J Physiol 510:977-985), for a 72 kg subject.
+  Hip and knee are charged as rigid joints.
+* Standing: 1.4 W/kg gross, the middle of the 1.3-1.6 W/kg that people spend standing quietly
+  (e.g. Waters and Mulroy 1999, Gait Posture 9:207-231; `physiology.md`). Walking's gross is
+  standing plus the work term, so net (gross - standing) is the work term alone.
+
+Only the person's own torques enter: an exoskeleton's torque is not the person's work, and no
+term depends on the device's setting. `raw` is the same formula on rigid joints throughout,
+reported beside the model's figure.
+"""
+
+from dataclasses import dataclass
+
+from bilo.validation import check_range
+
+ETA_POSITIVE = 0.25
+ETA_NEGATIVE = 1.2
+STANDING_W_PER_KG = 1.4
+ACHILLES_STIFFNESS_N_PER_M = 180e3
+PLANTARFLEXOR_ARM_M = 0.05
+REFERENCE_MASS_KG = 72.0
+ANKLE_INDICES = (2, 5)
+
+
+@dataclass(frozen=True)
+class MetabolicConfig:
+    """Coefficients of the model (defaults: the sources in the module docstring)."""
+
+    eta_positive: float = ETA_POSITIVE
+    eta_negative: float = ETA_NEGATIVE
+    standing_w_per_kg: float = STANDING_W_PER_KG
+    tendon_stiffness_nm_per_rad_per_kg: float = (
+        ACHILLES_STIFFNESS_N_PER_M * PLANTARFLEXOR_ARM_M**2 / REFERENCE_MASS_KG
+    )
+
+    def __post_init__(self) -> None:
+        check_range("eta_positive", self.eta_positive, 0.0, 1.0, low_open=True)
+        check_range("eta_negative", self.eta_negative, 0.0, 10.0, low_open=True)
+        check_range("standing_w_per_kg", self.standing_w_per_kg, 0.0, 5.0)
+        check_range("tendon_stiffness_nm_per_rad_per_kg",
+                    self.tendon_stiffness_nm_per_rad_per_kg, 0.0, 1e4, low_open=True)
+
+
+class MetabolicModel:
+    """Integrates metabolic energy tick by tick; `sample` returns the tick's mean gross power."""
+
+    def __init__(self, mass_kg: float, config: MetabolicConfig | None = None) -> None:
+        self.config = config or MetabolicConfig()
+        self.mass = mass_kg
+        self._k = self.config.tendon_stiffness_nm_per_rad_per_kg * mass_kg
+        self._tendon_energy = [0.0, 0.0]
+        self.standing_w = self.config.standing_w_per_kg * mass_kg
+        self.energy_j = 0.0
+        self.raw_energy_j = 0.0
+        self.duration_s = 0.0
+
+    def reset_totals(self) -> None:
+        """Start a new averaging window (keeps the tendons' stored energy)."""
+        self.energy_j = 0.0
+        self.raw_energy_j = 0.0
+        self.duration_s = 0.0
+
+    def sample(self, dt: float, torques: list[float], velocities: list[float]) -> float:
+        """Charge one tick of the person's joint torques (N m) and velocities (rad/s); W gross."""
+        inv_pos = 1.0 / self.config.eta_positive
+        inv_neg = 1.0 / self.config.eta_negative
+        cost = 0.0
+        raw = 0.0
+        for j in range(6):
+            work = torques[j] * velocities[j] * dt
+            raw += work * inv_pos if work > 0 else -work * inv_neg
+            if j in ANKLE_INDICES:
+                side = 0 if j == 2 else 1
+                # The ankle is dorsiflexion-positive: the tendon carries plantarflexion moments.
+                tension = -torques[j] if torques[j] < 0 else 0.0
+                stored = 0.5 * tension * tension / self._k
+                # The unit's work on the joint is the fibres' work less what the tendon kept.
+                work += stored - self._tendon_energy[side]
+                self._tendon_energy[side] = stored
+            cost += work * inv_pos if work > 0 else -work * inv_neg
+        self.energy_j += cost + self.standing_w * dt
+        self.raw_energy_j += raw + self.standing_w * dt
+        self.duration_s += dt
+        return self.standing_w + cost / dt
+
+    def gross_w_per_kg(self) -> float:
+        return self.energy_j / self.duration_s / self.mass
+
+    def net_w_per_kg(self) -> float:
+        return self.gross_w_per_kg() - self.config.standing_w_per_kg
+
+    def raw_net_w_per_kg(self) -> float:
+        """The plain rigid-joint formula over the same window, net."""
+        return self.raw_energy_j / self.duration_s / self.mass - self.config.standing_w_per_kg

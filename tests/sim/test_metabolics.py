@@ -1,0 +1,45 @@
+"""The metabolic model: efficiencies, the tendon's free energy return, standing."""
+
+import math
+
+import pytest
+
+from sim.metabolics import MetabolicConfig, MetabolicModel
+
+DT = 0.004
+
+
+def test_standing_costs_the_standing_rate() -> None:
+    model = MetabolicModel(70.0)
+    for _ in range(100):
+        model.sample(DT, [0.0] * 6, [0.0] * 6)
+    assert model.gross_w_per_kg() == pytest.approx(1.4)
+    assert model.net_w_per_kg() == pytest.approx(0.0)
+
+
+def test_positive_and_negative_work_efficiencies_at_a_rigid_joint() -> None:
+    model = MetabolicModel(50.0)
+    # 10 W of positive hip work for 1 s, then 12 W of negative knee work for 1 s.
+    for _ in range(250):
+        model.sample(DT, [10.0, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, 0])
+    for _ in range(250):
+        model.sample(DT, [0, 12.0, 0, 0, 0, 0], [0, -1.0, 0, 0, 0, 0])
+    net_j = model.net_w_per_kg() * 50.0 * 2.0
+    assert net_j == pytest.approx(10.0 / 0.25 + 12.0 / 1.2, rel=1e-9)
+
+
+def test_a_tendon_bounce_costs_nothing_but_the_raw_formula_charges_it() -> None:
+    """The ankle turns exactly as the tendon stretches: the muscle stays isometric."""
+    mass = 72.0
+    model = MetabolicModel(mass)
+    k = MetabolicConfig().tendon_stiffness_nm_per_rad_per_kg * mass
+    steps = 1000
+    for i in range(steps + 1):
+        phase = 2 * math.pi * i / 250
+        moment = 60.0 * (1 - math.cos(phase))  # plantarflexor moment, N m
+        rate = 60.0 * math.sin(phase) * 2 * math.pi / (250 * DT)
+        # Dorsiflexion (+) stretches the tendon: omega = d(moment)/dt / k; the torque is
+        # plantarflexion (-).
+        model.sample(DT, [0, 0, -moment, 0, 0, 0], [0, 0, rate / k, 0, 0, 0])
+    assert model.net_w_per_kg() == pytest.approx(0.0, abs=0.05)
+    assert model.raw_net_w_per_kg() > 0.5
