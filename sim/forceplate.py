@@ -63,22 +63,24 @@ class ForcePlates:
         self.config = config or DetectorConfig()
         # The sensor reports the force that the foot exerts on the floor, so the reaction on the
         # foot is its negative; z is the third component (reduce="netforce" is in world axes).
-        self._z_index = np.array(
-            [model.sensor_adr[model.sensor(f"grf_{side}").id] + 2 for side in SIDES]
+        self._z_right, self._z_left = (
+            int(model.sensor_adr[model.sensor(f"grf_{side}").id]) + 2 for side in SIDES
         )
         self._feet = {side: _FootState() for side in SIDES}
         self.events: list[GaitEvent] = []
         self._floor = model.geom("floor").id
         self._foot_bodies = np.array([model.body(f"foot_{side}").id for side in SIDES])
 
-    def vertical(self, data: mujoco.MjData) -> np.ndarray:
+    def vertical(self, data: mujoco.MjData) -> tuple[float, float]:
         """Vertical ground reaction force on (right, left) foot, N (>= 0)."""
-        return -data.sensordata[self._z_index]
+        sensors = data.sensordata
+        return -float(sensors[self._z_right]), -float(sensors[self._z_left])
 
     def update(self, data: mujoco.MjData) -> list[GaitEvent]:
         """Process one sample at `data.time`; return the events accepted at this sample."""
         forces = self.vertical(data)
         new: list[GaitEvent] = []
+        time = float(data.time)
         for side, force in zip(SIDES, forces, strict=True):
             foot = self._feet[side]
             crossing = force < self.config.off_n if foot.loaded else force > self.config.on_n
@@ -86,8 +88,8 @@ class ForcePlates:
                 foot.pending_since = None
                 continue
             if foot.pending_since is None:
-                foot.pending_since = float(data.time)
-            if data.time - foot.pending_since >= self.config.debounce_s - 1e-9:
+                foot.pending_since = time
+            if time - foot.pending_since >= self.config.debounce_s - 1e-9:
                 kind: EventKind = "toe_off" if foot.loaded else "heel_strike"
                 event = GaitEvent(foot.pending_since, side, kind)
                 foot.loaded = not foot.loaded

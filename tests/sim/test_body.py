@@ -59,7 +59,7 @@ def test_standing_weight_is_carried_by_the_force_plates() -> None:
     model = build_model(size)
     data = _stand(model, 2.0)
     plates = ForcePlates(model)
-    force = plates.vertical(data)
+    force = np.array(plates.vertical(data))
     assert force.sum() == pytest.approx(72.2 * 9.81, rel=0.005)
     assert force[0] == pytest.approx(force[1], rel=0.02)
     assert plates.true_contact(model, data).all()
