@@ -1,0 +1,78 @@
+"""The 60-minute walks of issue 3: subjects 0-7, unassisted and with ankle assistance.
+
+Runs one walk at a time (one process: the machine is shared) and writes one JSON object per walk
+to `results.jsonl` next to this file, then prints the gait table in Markdown. Usage:
+
+    python experiments/walk_benchmark/run.py [--minutes 60] [--subjects 0-7] [--onsets 0.1 0.35 0.6]
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from sim.walk import WalkConfig, walk
+
+HERE = Path(__file__).resolve().parent
+COLUMNS = [
+    ("subject", "subject", "{}"),
+    ("exo", "exo", "{}"),
+    ("p", "p", "{}"),
+    ("fell", "fell", "{}"),
+    ("speed_mps", "speed m/s", "{:.3f}"),
+    ("stride_time_s", "stride s", "{:.3f}"),
+    ("toe_off_fraction", "toe off", "{:.3f}"),
+    ("peak_ankle_moment_nm_per_kg", "ankle moment N m/kg", "{:.2f}"),
+    ("peak_ankle_power_w_per_kg", "ankle power W/kg", "{:.2f}"),
+    ("exo_peak_torque_nm_per_kg", "device N m/kg", "{:.2f}"),
+    ("metabolic_net_w_per_kg", "net W/kg", "{:.2f}"),
+    ("metabolic_raw_rigid_net_w_per_kg", "rigid-joint net W/kg", "{:.2f}"),
+    ("ankle_share", "ankle share late stance", "{:.2f}"),
+    ("ratio", "steps/s vs bare", "{:.2f}"),
+    ("realtime_factor", "x real time", "{:.0f}"),
+]
+
+
+def _subjects(text: str) -> list[int]:
+    if "-" in text:
+        low, high = text.split("-")
+        return list(range(int(low), int(high) + 1))
+    return [int(n) for n in text.split(",")]
+
+
+def table(rows: list[dict]) -> str:
+    lines = ["| " + " | ".join(title for _, title, _ in COLUMNS) + " |",
+             "|" + " --- |" * len(COLUMNS)]
+    for row in rows:
+        row = dict(row, ankle_share=row["late_stance_positive_work_share"]["ankle"],
+                   ratio=row["steps_per_s"] / row["bare_steps_per_s"])
+        cells = []
+        for key, _, fmt in COLUMNS:
+            value = row.get(key)
+            cells.append("-" if value is None else fmt.format(value))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--subjects", type=_subjects, default=list(range(8)))
+    parser.add_argument("--onsets", type=float, nargs="*", default=[0.10, 0.35, 0.60])
+    parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
+    args = parser.parse_args()
+    rows = []
+    with args.out.open("w") as out:
+        for number in args.subjects:
+            configs = [WalkConfig(subject=number, minutes=args.minutes)]
+            configs += [WalkConfig(subject=number, exo="powered", p=p, minutes=args.minutes)
+                        for p in args.onsets]
+            for config in configs:
+                result = walk(config)
+                rows.append(result)
+                out.write(json.dumps(result) + "\n")
+                out.flush()
+    print(table(rows))
+
+
+if __name__ == "__main__":
+    main()

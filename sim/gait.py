@@ -1,0 +1,141 @@
+"""Stride-by-stride gait figures from force-plate events and the person's ankle mechanics.
+
+A stride of a leg runs from one of its heel strikes to the next. Peaks are accumulated online
+(a 60-minute walk has nearly a million control ticks) and kept per stride; summaries average over
+the strides that start inside a scored window, so the start-up does not count.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.body import SIDES
+from sim.forceplate import GaitEvent
+
+
+@dataclass(frozen=True)
+class Stride:
+    """One stride of one leg. Moments and powers are the person's own, plantarflexion positive."""
+
+    side: str
+    start: float
+    end: float
+    toe_off: float | None
+    peak_ankle_moment_nm: float
+    peak_ankle_power_w: float
+    peak_exo_torque_nm: float
+    positive_ankle_work_late_stance_j: float
+    positive_hip_work_late_stance_j: float
+    positive_knee_work_late_stance_j: float
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+    @property
+    def toe_off_fraction(self) -> float | None:
+        if self.toe_off is None:
+            return None
+        return (self.toe_off - self.start) / self.duration
+
+
+class _Accumulator:
+    __slots__ = ("ankle_work", "exo", "hip_work", "knee_work", "moment", "power", "start",
+                 "toe_off")
+
+    def __init__(self, start: float) -> None:
+        self.start = start
+        self.toe_off: float | None = None
+        self.moment = 0.0
+        self.power = 0.0
+        self.exo = 0.0
+        self.ankle_work = 0.0
+        self.hip_work = 0.0
+        self.knee_work = 0.0
+
+
+class GaitRecorder:
+    """Collects strides; call `events` with each tick's new gait events and `sample` each tick."""
+
+    def __init__(self) -> None:
+        self.strides: list[Stride] = []
+        self._open: dict[str, _Accumulator | None] = {side: None for side in SIDES}
+
+    def events(self, events: list[GaitEvent]) -> None:
+        for event in events:
+            acc = self._open[event.side]
+            if event.kind == "toe_off":
+                if acc is not None and acc.toe_off is None:
+                    acc.toe_off = event.time
+                continue
+            if acc is not None:
+                self.strides.append(Stride(event.side, acc.start, event.time, acc.toe_off,
+                                           acc.moment, acc.power, acc.exo, acc.ankle_work,
+                                           acc.hip_work, acc.knee_work))
+            self._open[event.side] = _Accumulator(event.time)
+
+    def sample(self, dt: float, torques: list[float], velocities: list[float],
+               exo: tuple[float, float], late_stance: tuple[bool, bool]) -> None:
+        """One tick: the person's joint torques and velocities (hip, knee, ankle; right, left)."""
+        for i, side in enumerate(SIDES):
+            acc = self._open[side]
+            if acc is None:
+                continue
+            j = 3 * i
+            # The model's ankle is dorsiflexion-positive; plantarflexion moments are negative.
+            moment = -torques[j + 2]
+            power = torques[j + 2] * velocities[j + 2]
+            if moment > acc.moment:
+                acc.moment = moment
+            if power > acc.power:
+                acc.power = power
+            if -exo[i] > acc.exo:
+                acc.exo = -exo[i]
+            if late_stance[i]:
+                acc.ankle_work += max(power, 0.0) * dt
+                acc.hip_work += max(torques[j] * velocities[j], 0.0) * dt
+                acc.knee_work += max(torques[j + 1] * velocities[j + 1], 0.0) * dt
+
+    def window(self, start: float, end: float = float("inf")) -> list[Stride]:
+        """Strides that begin at or after `start` and end by `end`."""
+        return [s for s in self.strides if s.start >= start and s.end <= end]
+
+
+@dataclass(frozen=True)
+class GaitSummary:
+    """Means over the strides of a window (per kg where named so)."""
+
+    strides: int
+    stride_time_s: float
+    toe_off_fraction: float
+    peak_ankle_moment_nm_per_kg: float
+    peak_ankle_power_w_per_kg: float
+    exo_peak_torque_nm_per_kg: float
+    late_stance_work_share_ankle: float
+    late_stance_work_share_hip: float
+    late_stance_work_share_knee: float
+
+
+def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
+    """Average the strides of a window; NaN where no stride had the figure."""
+    if not strides:
+        nan = float("nan")
+        return GaitSummary(0, nan, nan, nan, nan, nan, nan, nan, nan)
+    toe = [s.toe_off_fraction for s in strides if s.toe_off_fraction is not None]
+    work = np.array([[s.positive_ankle_work_late_stance_j, s.positive_hip_work_late_stance_j,
+                      s.positive_knee_work_late_stance_j] for s in strides]).sum(axis=0)
+    share = work / work.sum() if work.sum() > 0 else np.full(3, np.nan)
+    return GaitSummary(
+        strides=len(strides),
+        stride_time_s=float(np.mean([s.duration for s in strides])),
+        toe_off_fraction=float(np.mean(toe)) if toe else float("nan"),
+        peak_ankle_moment_nm_per_kg=float(np.mean([s.peak_ankle_moment_nm for s in strides]))
+        / mass_kg,
+        peak_ankle_power_w_per_kg=float(np.mean([s.peak_ankle_power_w for s in strides]))
+        / mass_kg,
+        exo_peak_torque_nm_per_kg=float(np.mean([s.peak_exo_torque_nm for s in strides]))
+        / mass_kg,
+        late_stance_work_share_ankle=float(share[0]),
+        late_stance_work_share_hip=float(share[1]),
+        late_stance_work_share_knee=float(share[2]),
+    )

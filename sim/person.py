@@ -1,0 +1,268 @@
+"""The simulated person: a gait controller behind one `Person` interface.
+
+`TrackingPerson` (route (a) of issue 3) tracks normative sagittal joint angles (`reference.py`)
+as functions of the gait phase, the phase of each leg reset at its heel strike. It is a low-gain
+PD law plus feedforward:
+
+* stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
+  regulator, plus a low-gain PD on the normative ankle angle;
+* stance knee: a compliant PD on the normative knee angle (the loading response);
+* stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
+  the swing hip's reaction on the trunk;
+* swing hip: the normative thigh angle in the world frame plus foot placement
+  c_d * d + c_v * (v - v_target) (d: centre of mass ahead of the stance ankle);
+* swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
+
+The person adapts to an exoskeleton stride by stride: its own ankle feedforward in each phase bin
+moves towards the normative moment minus the device's torque measured in that bin, with a time
+constant of `adapt_strides` strides (a subject parameter), so it keeps its gait and lets the
+device do part of the ankle's work.
+
+Why route (a): it was the one that walked within the session's time (the reflex route needs
+custom compliant muscle-tendon units and tens of thousands of tuning runs); see
+`experiments/walk_benchmark/README.md` for what it measures.
+"""
+
+import math
+from dataclasses import dataclass, fields
+from typing import Protocol
+
+import numpy as np
+
+from bilo.validation import check_range
+from sim import reference
+from sim.body import GRAVITY, SIDES
+from sim.forceplate import GaitEvent
+
+PHASE_BINS = 200
+DEG = math.pi / 180.0
+# Toe off of the normative curves (Winter 1991: about 62% of the stride). The references of the
+# stance leg run on time since heel strike and hold at this phase if stance lasts longer; those of
+# the swing leg run on time since toe off over the normative swing duration, so an early or late
+# toe off does not leave a swinging leg on stance-phase targets.
+REFERENCE_TOE_OFF = 0.62
+
+
+class Person(Protocol):
+    """What a walker needs of a person: joint torques from the body's state, each control tick."""
+
+    def reset(self, time: float) -> None:
+        """Start walking at `time` with the right leg at heel strike."""
+
+    def control(self, time: float, qpos: list[float], qvel: list[float],
+                grf: tuple[float, float], events: list[GaitEvent],
+                exo_torque: tuple[float, float]) -> None:
+        """Compute this tick's actuator commands (read through `commands`)."""
+
+    @property
+    def commands(self) -> tuple[list[float], list[float], list[float]]:
+        """(ctrl, -kp, -kd) per actuator: force = ctrl - kp*q - kd*qdot inside the physics step.
+
+        The gains come negated, as MuJoCo's affine bias parameters, to save a copy per tick.
+        """
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """Gains of `TrackingPerson`, made dimensionless by body weight M*g and leg length L.
+
+    A stiffness k here is k * M * g * L newton-metres per radian; a damping b is
+    b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
+    """
+
+    torso_kp: float = 0.6967
+    torso_kd: float = 0.2298
+    torso_lean_deg: float = 9.9
+    swing_hip_kp: float = 0.5998
+    swing_hip_kd: float = 0.09647
+    swing_knee_kp: float = 0.2191
+    swing_knee_kd: float = 0.2399
+    swing_ankle_kp: float = 1.203
+    swing_ankle_kd: float = 0.143
+    stance_knee_kp: float = 4.267
+    stance_knee_kd: float = 0.2908
+    stance_ankle_kp: float = 0.9696
+    stance_ankle_kd: float = 0.06722
+    swing_thigh_offset_deg: float = -0.05873
+    push_off: float = 0.1758
+    speed_push_gain: float = 0.5444
+    speed_push_integral: float = 0.1424
+    foot_cd: float = 0.03682
+    foot_cv: float = -0.01209
+    min_swing_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            bound = 30.0 if f.name.endswith("_deg") else 10.0
+            check_range(f.name, getattr(self, f.name), -bound, bound)
+
+
+class TrackingPerson:
+    """Route (a): phase-based tracking of normative joint angles; see the module docstring."""
+
+    def __init__(self, mass_kg: float, leg_length_m: float, stride_time_s: float,
+                 adapt_strides: float, gains: TrackingGains | None = None,
+                 target_speed_mps: float = 1.2) -> None:
+        self.gains = gains or TrackingGains()
+        self.mass = mass_kg
+        self.leg = leg_length_m
+        self.nominal_stride = stride_time_s
+        self.adapt_rate = 1.0 / adapt_strides
+        self.target_speed = target_speed_mps
+        stiff = mass_kg * GRAVITY * leg_length_m
+        self._k = stiff
+        self._b = stiff * math.sqrt(leg_length_m / GRAVITY)
+        n = PHASE_BINS
+        # Python lists: indexing them per tick is several times cheaper than numpy scalars.
+        self._hip = (reference.HIP.table(n) * DEG).tolist()
+        self._hip_d = (reference.HIP.table(n, derivative=True) * DEG).tolist()
+        self._knee = (reference.KNEE.table(n) * DEG).tolist()
+        self._knee_d = (reference.KNEE.table(n, derivative=True) * DEG).tolist()
+        self._ankle = (reference.ANKLE.table(n) * DEG).tolist()
+        foot = reference.HIP.table(n) - reference.KNEE.table(n) + reference.ANKLE.table(n)
+        self._foot = (foot * DEG).tolist()
+        # Plantarflexor moment is negative in the model's ankle convention (dorsiflexion +).
+        self._moment = -np.maximum(reference.ANKLE_MOMENT_NM_PER_KG.table(n), 0.0) * mass_kg
+        self._ff = {side: self._moment.copy() for side in SIDES}
+        self._ff_now = [self._ff[side].tolist() for side in SIDES]
+        self._exo_sum = {side: np.zeros(n) for side in SIDES}
+        self._exo_count = {side: np.zeros(n) for side in SIDES}
+        self.reset(0.0)
+
+    def reset(self, time: float) -> None:
+        self.stance = {"r": True, "l": True}
+        self._last_time = time
+        self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
+        self.last_to = dict.fromkeys(SIDES, time - 0.5 * self.nominal_stride)
+        self.strides: list[float] = []
+        self.stride_time = self.nominal_stride
+        self._speed = self.target_speed
+        self._push_integral = 0.0
+        self._ctrl = [0.0] * 6
+        self._kp = [0.0] * 6
+        self._kd = [0.0] * 6
+
+    @property
+    def commands(self) -> tuple[list[float], list[float], list[float]]:
+        return self._ctrl, self._kp, self._kd
+
+    def phase(self, side: str, time: float) -> float:
+        """Time since the leg's heel strike over the mean stride time, clamped below 1."""
+        return min((time - self.last_hs[side]) / self.stride_time, 0.999)
+
+    def reference_phase(self, side: str, time: float) -> float:
+        """The phase at which the leg's normative references are read (see REFERENCE_TOE_OFF)."""
+        if self.stance[side]:
+            return min((time - self.last_hs[side]) / self.stride_time, REFERENCE_TOE_OFF)
+        swing = (1.0 - REFERENCE_TOE_OFF) * self.stride_time
+        return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
+            (time - self.last_to[side]) / swing, 0.999)
+
+    def _heel_strike(self, side: str, time: float) -> None:
+        stride = time - self.last_hs[side]
+        self.last_hs[side] = time
+        self.stance[side] = True
+        if 0.5 * self.nominal_stride < stride < 2.0 * self.nominal_stride:
+            self.strides = ([*self.strides, stride])[-5:]
+            self.stride_time = sum(self.strides) / len(self.strides)
+        self._adapt(side)
+
+    def _adapt(self, side: str) -> None:
+        """Move the ankle feedforward towards the normative moment less the device's torque."""
+        count = self._exo_count[side]
+        seen = count > 0
+        exo = np.zeros(PHASE_BINS)
+        exo[seen] = self._exo_sum[side][seen] / count[seen]
+        target = self._moment - exo
+        self._ff[side] += self.adapt_rate * (target - self._ff[side])
+        self._ff_now[SIDES.index(side)] = self._ff[side].tolist()
+        self._exo_sum[side][:] = 0.0
+        count[:] = 0.0
+
+    def control(self, time: float, qpos: list[float], qvel: list[float],
+                grf: tuple[float, float], events: list[GaitEvent],
+                exo_torque: tuple[float, float]) -> None:
+        g = self.gains
+        x, _, pitch = qpos[0], qpos[1], qpos[2]
+        vx, pitch_d = qvel[0], qvel[2]
+        for event in events:
+            side = event.side
+            if event.kind == "heel_strike" and not self.stance[side]:
+                leg = SIDES.index(side)
+                swing_time = time - self.last_to[side]
+                ahead = self._ankle_x(leg, qpos) > self._ankle_x(1 - leg, qpos)
+                if ahead and swing_time > g.min_swing_s:
+                    self._heel_strike(side, time)
+            elif event.kind == "toe_off" and self.stance[side]:
+                other = "l" if side == "r" else "r"
+                if self.stance[other]:
+                    self.stance[side] = False
+                    self.last_to[side] = time
+        # Stride-averaged walking speed for the push-off regulator (first-order, ~1 stride), and
+        # its integral, so that the speed settles at the target rather than near it.
+        dt = time - self._last_time
+        self._last_time = time
+        self._speed += (vx - self._speed) * min(1.0, dt / self.stride_time)
+        self._push_integral = min(max(self._push_integral + g.speed_push_integral * (
+            self.target_speed - self._speed) * dt, -0.5), 0.5)
+        push = g.push_off * (1.0 + g.speed_push_gain * (self.target_speed - self._speed)
+                             + self._push_integral)
+        thigh_offset = g.swing_thigh_offset_deg * DEG
+        k, b = self._k, self._b
+        ctrl, kp, kd = self._ctrl, self._kp, self._kd
+        torso_torque = -(g.torso_kp * k * (pitch - g.torso_lean_deg * DEG)
+                         + g.torso_kd * b * pitch_d)
+        stride = self.stride_time
+        swing_hip_torque = 0.0
+        stance_sides = []
+        for i, side in enumerate(SIDES):
+            j = 3 + 3 * i
+            a = 3 * i
+            n = int(self.reference_phase(side, time) * PHASE_BINS)
+            if self.stance[side]:
+                stance_sides.append(i)
+                knee_kp, knee_kd = g.stance_knee_kp * k, g.stance_knee_kd * b
+                ankle_kp, ankle_kd = g.stance_ankle_kp * k, g.stance_ankle_kd * b
+                ctrl[a + 1] = knee_kp * self._knee[n]
+                ctrl[a + 2] = ankle_kp * self._ankle[n] + push * self._ff_now[i][n]
+                self._exo_sum[side][n] += exo_torque[i]
+                self._exo_count[side][n] += 1.0
+            else:
+                hip, knee = qpos[j], qpos[j + 1]
+                com_d = x - self._ankle_x(1 - i, qpos)
+                place = g.foot_cd * com_d + g.foot_cv * (vx - self.target_speed)
+                hip_ref = self._hip[n] + thigh_offset + place + pitch
+                hip_kp, hip_kd = g.swing_hip_kp * k, g.swing_hip_kd * b
+                ctrl[a] = hip_kp * hip_ref + hip_kd * (self._hip_d[n] / stride + pitch_d)
+                swing_hip_torque += ctrl[a] - hip_kp * hip - hip_kd * qvel[j]
+                kp[a], kd[a] = -hip_kp, -hip_kd
+                knee_kp, knee_kd = g.swing_knee_kp * k, g.swing_knee_kd * b
+                ctrl[a + 1] = knee_kp * self._knee[n] + knee_kd * self._knee_d[n] / stride
+                # The swing foot's pitch is held in the world frame, so the toe clears the floor
+                # whatever the shank does.
+                shank_world = hip - pitch - knee
+                ankle_kp, ankle_kd = g.swing_ankle_kp * k, g.swing_ankle_kd * b
+                ctrl[a + 2] = ankle_kp * (self._foot[n] - shank_world)
+            kp[a + 1], kd[a + 1] = -knee_kp, -knee_kd
+            kp[a + 2], kd[a + 2] = -ankle_kp, -ankle_kd
+        # Stance hips share the trunk torque by load and cancel the swing hip's reaction.
+        total = sum(grf[i] for i in stance_sides)
+        for i in stance_sides:
+            share = grf[i] / total if total > 1e-6 else 1.0 / len(stance_sides)
+            a = 3 * i
+            kp[a] = 0.0
+            kd[a] = 0.0
+            ctrl[a] = share * (torso_torque - swing_hip_torque)
+
+    def _ankle_x(self, leg: int, qpos: list[float]) -> float:
+        """Horizontal position of leg's (0 right, 1 left) ankle, from planar kinematics."""
+        j = 3 + 3 * leg
+        pitch = qpos[2]
+        thigh = qpos[j] - pitch
+        shank = thigh - qpos[j + 1]
+        return qpos[0] + self._thigh_len * math.sin(thigh) + self._shank_len * math.sin(shank)
+
+    def set_segments(self, thigh_m: float, shank_m: float) -> None:
+        """Segment lengths for the planar kinematics of foot placement."""
+        self._thigh_len = thigh_m
+        self._shank_len = shank_m

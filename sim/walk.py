@@ -1,0 +1,142 @@
+"""One subject walking for a while at a fixed device setting: the figures of `bilo walk`.
+
+The walk starts with an unassisted warm-up (start-up transients are not scored); its last strides
+give the unassisted peak ankle moment, from which a powered device's torque is set. Figures are
+means over the scored window that follows.
+"""
+
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import mujoco
+
+from bilo.errors import ConfigError, RunError
+from bilo.progress import Progress
+from bilo.validation import check_int, check_range
+from sim.gait import summarize
+from sim.subjects import subject as make_subject
+from sim.walker import AnkleAssist, Walker, WalkerConfig
+
+ExoMode = Literal["none", "unpowered", "powered"]
+TICKS_PER_CHUNK = 250
+
+
+@dataclass(frozen=True)
+class WalkConfig:
+    """What to walk.
+
+    Attributes:
+        subject: subject number.
+        exo: "none", "unpowered" (until issue 4 the device's mass is not modelled, so this walks
+            as "none"), or "powered" (an ideal ankle torque source on the seed's timing law).
+        p: actuation onset for "powered".
+        minutes: scored walking time after the warm-up.
+        warmup_s: unassisted walking before the scored window.
+        assist_fraction: device torque while ON, as a fraction of the warm-up's peak ankle moment.
+    """
+
+    subject: int = 0
+    exo: ExoMode = "none"
+    p: float | None = None
+    minutes: float = 1.0
+    warmup_s: float = 20.0
+    assist_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_int("subject", self.subject, 0)
+        if self.exo not in ("none", "unpowered", "powered"):
+            raise ConfigError(f"exo must be none, unpowered or powered (got {self.exo!r})")
+        if (self.exo == "powered") != (self.p is not None):
+            raise ConfigError("p is given exactly when exo is powered")
+        if self.p is not None:
+            check_range("p", self.p, 0.0, 0.63)
+        check_range("minutes", self.minutes, 0.0, 600.0, low_open=True)
+        check_range("warmup_s", self.warmup_s, 5.0, 600.0)
+        check_range("assist_fraction", self.assist_fraction, 0.0, 1.0)
+
+
+def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
+    """Plain `mj_step` of the walker's model from its start state, batched as the walk batches."""
+    model = walker.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = walker.start_qpos
+    data.qvel[:] = walker.start_qvel
+    substeps = walker.config.substeps
+    calls = steps // substeps
+    begin = time.perf_counter()
+    for _ in range(calls):
+        mujoco.mj_step(model, data, nstep=substeps)
+    return calls * substeps / (time.perf_counter() - begin)
+
+
+def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]:
+    """Walk and return the JSON object of `bilo walk` (see `interface.md`)."""
+    person = make_subject(config.subject)
+    mass = person.body.mass_kg
+    walker = Walker(person, WalkerConfig())
+    bare = bare_steps_per_s(walker)
+    total = config.warmup_s + 60.0 * config.minutes
+    if progress is not None:
+        progress.start(f"walk subject {config.subject}", total, "s")
+    begin = time.perf_counter()
+    _advance(walker, config.warmup_s, progress, total)
+    warm = summarize(walker.gait.window(config.warmup_s / 2), mass)
+    if config.exo == "powered" and not walker.fell:
+        if not warm.strides:
+            raise RunError(f"subject {config.subject} took no stride in the warm-up")
+        assert config.p is not None
+        peak = config.assist_fraction * warm.peak_ankle_moment_nm_per_kg * mass
+        walker.assist = AnkleAssist(config.p, peak)
+    start_t, start_x = walker.time, float(walker.data.qpos[0])
+    walker.metabolics.reset_totals()
+    _advance(walker, total, progress, total)
+    wall = time.perf_counter() - begin
+    if progress is not None:
+        progress.finish()
+    scored = summarize(walker.gait.window(start_t), mass)
+    duration = walker.time - start_t
+    metabolic_ok = walker.metabolics.duration_s > 0
+    steps = walker.physics_steps
+    return {
+        "subject": config.subject,
+        "p": config.p,
+        "exo": config.exo,
+        "minutes": config.minutes,
+        "fell": walker.fell,
+        "fell_at_s": walker.time if walker.fell else None,
+        "speed_mps": (float(walker.data.qpos[0]) - start_x) / duration if duration > 0 else None,
+        "stride_time_s": _finite(scored.stride_time_s),
+        "toe_off_fraction": _finite(scored.toe_off_fraction),
+        "peak_ankle_moment_nm_per_kg": _finite(scored.peak_ankle_moment_nm_per_kg),
+        "peak_ankle_power_w_per_kg": _finite(scored.peak_ankle_power_w_per_kg),
+        "exo_peak_torque_nm_per_kg": _finite(scored.exo_peak_torque_nm_per_kg),
+        "metabolic_gross_w_per_kg": walker.metabolics.gross_w_per_kg() if metabolic_ok else None,
+        "metabolic_net_w_per_kg": walker.metabolics.net_w_per_kg() if metabolic_ok else None,
+        "metabolic_raw_rigid_net_w_per_kg": (
+            walker.metabolics.raw_net_w_per_kg() if metabolic_ok else None),
+        "metabolic_standing_w_per_kg": walker.metabolics.config.standing_w_per_kg,
+        "late_stance_positive_work_share": {
+            "ankle": _finite(scored.late_stance_work_share_ankle),
+            "knee": _finite(scored.late_stance_work_share_knee),
+            "hip": _finite(scored.late_stance_work_share_hip),
+        },
+        "strides": scored.strides,
+        "height_m": person.body.height_m,
+        "mass_kg": mass,
+        "physics_steps": steps,
+        "steps_per_s": steps / wall,
+        "bare_steps_per_s": bare,
+        "realtime_factor": walker.time / wall,
+    }
+
+
+def _advance(walker: Walker, until: float, progress: Progress | None, total: float) -> None:
+    while walker.time < until - 1e-9 and not walker.fell:
+        walker.step(TICKS_PER_CHUNK)
+        if progress is not None:
+            progress.update(walker.time, "fell" if walker.fell else "")
+
+
+def _finite(value: float) -> float | None:
+    return value if value == value else None
