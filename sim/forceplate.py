@@ -102,14 +102,21 @@ class ForcePlates:
         """Whether the detector currently counts `side` as on the ground."""
         return self._feet[side].loaded
 
-    def true_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """The simulator's own view: does each foot touch the floor now? (For tests.)"""
-        touching = np.zeros(len(SIDES), dtype=bool)
+    def true_contact(self, model: mujoco.MjModel, data: mujoco.MjData,
+                     floor_n: float = 1.0) -> np.ndarray:
+        """The simulator's own view: does each foot press on the floor now? (For tests.)
+
+        A foot counts as touching when its contacts carry more than `floor_n` newtons of normal
+        force: MuJoCo's soft contacts exist a fraction of a millimetre before they carry load, and
+        a toe trailing off the floor at zero force is not a contact any instrument could see.
+        """
+        normal = np.zeros(len(SIDES))
+        wrench = np.zeros(6)
         for i in range(data.ncon):
             g1, g2 = data.contact.geom[i]
             other = g2 if g1 == self._floor else g1 if g2 == self._floor else -1
             if other < 0:
                 continue
-            hit = self._foot_bodies == model.geom_bodyid[other]
-            touching |= hit
-        return touching
+            mujoco.mj_contactForce(model, data, i, wrench)
+            normal[self._foot_bodies == model.geom_bodyid[other]] += wrench[0]
+        return normal > floor_n

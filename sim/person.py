@@ -13,10 +13,14 @@ PD law plus feedforward:
   c_d * d + c_v * (v - v_target) (d: centre of mass ahead of the stance ankle);
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
 
-The person adapts to an exoskeleton stride by stride: its own ankle feedforward in each phase bin
-moves towards the normative moment minus the device's torque measured in that bin, with a time
-constant of `adapt_strides` strides (a subject parameter), so it keeps its gait and lets the
-device do part of the ankle's work.
+The person responds to an exoskeleton in two ways. At once, its ankle feedforward drops by a
+fraction `reflex_unloading` of the device's present torque (force feedback from the unloaded
+plantarflexors; the fraction, 0.5, is our assumption). Stride by stride, its feedforward in each
+phase bin moves towards the normative moment minus the rest of the device's torque measured in
+that bin, with a time constant of `adapt_strides` strides (a subject parameter). Adapted, the
+person's and the device's moments add up to the normative one: people keep their net ankle
+moment nearly invariant with a powered orthosis and let it do part of the work (Kao, Lewis and
+Ferris 2010, J Biomech 43:203-209).
 
 Why route (a): it was the one that walked within the session's time (the reflex route needs
 custom compliant muscle-tendon units and tens of thousands of tuning runs); see
@@ -70,31 +74,34 @@ class TrackingGains:
     b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
     """
 
-    torso_kp: float = 0.6967
-    torso_kd: float = 0.2298
-    torso_lean_deg: float = 9.9
-    swing_hip_kp: float = 0.5998
-    swing_hip_kd: float = 0.09647
-    swing_knee_kp: float = 0.2191
-    swing_knee_kd: float = 0.2399
-    swing_ankle_kp: float = 1.203
-    swing_ankle_kd: float = 0.143
-    stance_knee_kp: float = 4.267
-    stance_knee_kd: float = 0.2908
-    stance_ankle_kp: float = 0.9696
-    stance_ankle_kd: float = 0.06722
-    swing_thigh_offset_deg: float = -0.05873
-    push_off: float = 0.1758
-    speed_push_gain: float = 0.5444
-    speed_push_integral: float = 0.1424
-    foot_cd: float = 0.03682
-    foot_cv: float = -0.01209
+    torso_kp: float = 1.4389
+    torso_kd: float = 0.4653
+    torso_lean_deg: float = 8.7960
+    swing_hip_kp: float = 4.1667
+    swing_hip_kd: float = 2.3799
+    swing_knee_kp: float = 1.3578
+    swing_knee_kd: float = 0.6280
+    swing_ankle_kp: float = 0.1074
+    swing_ankle_kd: float = 0.0
+    stance_knee_kp: float = 9.9
+    stance_knee_kd: float = 0.3427
+    stance_ankle_kp: float = 1.1275
+    stance_ankle_kd: float = 0.0735
+    swing_thigh_offset_deg: float = 0.1445
+    push_off: float = 0.5603
+    speed_push_gain: float = 0.2326
+    speed_push_integral: float = -0.167
+    foot_cd: float = 0.0411
+    foot_cv: float = 0.1852
     min_swing_s: float = 0.25
 
     def __post_init__(self) -> None:
         for f in fields(self):
             bound = 30.0 if f.name.endswith("_deg") else 10.0
-            check_range(f.name, getattr(self, f.name), -bound, bound)
+            # Stiffness and damping must not be negative: a negative damping makes the implicit
+            # integrator's effective mass matrix singular.
+            low = 0.0 if f.name.endswith(("_kp", "_kd")) or f.name == "min_swing_s" else -bound
+            check_range(f.name, getattr(self, f.name), low, bound)
 
 
 class TrackingPerson:
@@ -102,12 +109,13 @@ class TrackingPerson:
 
     def __init__(self, mass_kg: float, leg_length_m: float, stride_time_s: float,
                  adapt_strides: float, gains: TrackingGains | None = None,
-                 target_speed_mps: float = 1.2) -> None:
+                 target_speed_mps: float = 1.2, reflex_unloading: float = 0.5) -> None:
         self.gains = gains or TrackingGains()
         self.mass = mass_kg
         self.leg = leg_length_m
         self.nominal_stride = stride_time_s
         self.adapt_rate = 1.0 / adapt_strides
+        self.reflex_unloading = check_range("reflex_unloading", reflex_unloading, 0.0, 1.0)
         self.target_speed = target_speed_mps
         stiff = mass_kg * GRAVITY * leg_length_m
         self._k = stiff
@@ -134,7 +142,9 @@ class TrackingPerson:
         self._last_time = time
         self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
         self.last_to = dict.fromkeys(SIDES, time - 0.5 * self.nominal_stride)
-        self.strides: list[float] = []
+        # The person's own gait clock runs at its preferred stride time. Following the measured
+        # stride time instead was a slow positive feedback (a long stride slows the references,
+        # which lengthens the next stride) that ended in falls after tens of seconds.
         self.stride_time = self.nominal_stride
         self._speed = self.target_speed
         self._push_integral = 0.0
@@ -159,12 +169,8 @@ class TrackingPerson:
             (time - self.last_to[side]) / swing, 0.999)
 
     def _heel_strike(self, side: str, time: float) -> None:
-        stride = time - self.last_hs[side]
         self.last_hs[side] = time
         self.stance[side] = True
-        if 0.5 * self.nominal_stride < stride < 2.0 * self.nominal_stride:
-            self.strides = ([*self.strides, stride])[-5:]
-            self.stride_time = sum(self.strides) / len(self.strides)
         self._adapt(side)
 
     def _adapt(self, side: str) -> None:
@@ -173,7 +179,9 @@ class TrackingPerson:
         seen = count > 0
         exo = np.zeros(PHASE_BINS)
         exo[seen] = self._exo_sum[side][seen] / count[seen]
-        target = self._moment - exo
+        # With the reflex's share, the person's ankle moment plus the device's stays normative
+        # once adapted.
+        target = np.minimum(self._moment - (1.0 - self.reflex_unloading) * exo, 0.0)
         self._ff[side] += self.adapt_rate * (target - self._ff[side])
         self._ff_now[SIDES.index(side)] = self._ff[side].tolist()
         self._exo_sum[side][:] = 0.0
@@ -224,7 +232,10 @@ class TrackingPerson:
                 knee_kp, knee_kd = g.stance_knee_kp * k, g.stance_knee_kd * b
                 ankle_kp, ankle_kd = g.stance_ankle_kp * k, g.stance_ankle_kd * b
                 ctrl[a + 1] = knee_kp * self._knee[n]
-                ctrl[a + 2] = ankle_kp * self._ankle[n] + push * self._ff_now[i][n]
+                # Plantarflexors pull only: the reflex unloading cannot turn the feedforward into
+                # a dorsiflexion moment.
+                own = push * self._ff_now[i][n] - self.reflex_unloading * exo_torque[i]
+                ctrl[a + 2] = ankle_kp * self._ankle[n] + (own if own < 0.0 else 0.0)
                 self._exo_sum[side][n] += exo_torque[i]
                 self._exo_count[side][n] += 1.0
             else:

@@ -50,23 +50,29 @@ class WalkerConfig:
 class AnkleAssist:
     """An ideal ankle torque source on the seed's timing law (until the exoskeleton of issue 4).
 
-    ON while p <= S <= s_off, S = time since this leg's heel strike over the 5-stride moving
-    average of stride time, both from the force plates.
+    ON from p <= S until the leg's toe off (S_TO in the seed's law is the force plates' toe-off
+    event), S = time since this leg's heel strike over the 5-stride moving average of stride
+    time, both from the force plates. The command reaches the ankle after the
+    seed's 28 ms electromechanical delay and rises and falls with a first-order lag (`lag_s`,
+    our stand-in for the pneumatic muscle's pressure dynamics until issue 4 models them).
 
     Attributes:
         p: actuation onset (normalised stride time).
         peak_nm: plantarflexion torque while ON, N m (positive number).
-        s_off: end of actuation; the seed's S_TO.
+        delay_s: electromechanical delay (seed: 28 ms).
+        lag_s: time constant of the torque's rise and fall.
     """
 
     p: float
     peak_nm: float
-    s_off: float = 0.63
+    delay_s: float = 0.028
+    lag_s: float = 0.05
 
     def __post_init__(self) -> None:
         check_range("p", self.p, 0.0, 1.0)
         check_range("peak_nm", self.peak_nm, 0.0, 300.0)
-        check_range("s_off", self.s_off, self.p, 1.0)
+        check_range("delay_s", self.delay_s, 0.0, 0.2)
+        check_range("lag_s", self.lag_s, 0.0, 0.5)
 
 
 class Walker:
@@ -89,8 +95,10 @@ class Walker:
         self.assist = assist
         self._ankle_dofs = [self.model.joint(f"ankle_{s}").dofadr[0] for s in SIDES]
         self._hs: dict[str, list[float]] = {s: [] for s in SIDES}
+        self._to: dict[str, list[float]] = {s: [] for s in SIDES}
         self._exo = [0.0, 0.0]
         self.fell = False
+        self.diverged = False
         self.gait = GaitRecorder()
         self.metabolics = MetabolicModel(body.mass_kg, metabolic)
         self.metabolic_power_w = self.metabolics.standing_w
@@ -163,8 +171,8 @@ class Walker:
                 return
             events = plates.update(d)
             for event in events:
-                if event.kind == "heel_strike":
-                    self._hs[event.side].append(event.time)
+                (self._hs if event.kind == "heel_strike" else self._to)[event.side].append(
+                    event.time)
             self.gait.events(events)
             grf = plates.vertical(d)
             qpos = d.qpos.tolist()
@@ -187,18 +195,31 @@ class Walker:
             self.gait.sample(dt, torques, velocities, (self._exo[0], self._exo[1]), late)
             self.metabolic_power_w = self.metabolics.sample(dt, torques, velocities)
             mujoco.mj_step(m, d, nstep=substeps)
+            if d.time < time:
+                # MuJoCo resets the state when it diverges (NaN, singular inertia): that is a
+                # failed walk, never a fresh start.
+                self.fell = True
+                self.diverged = True
+                return
 
     def _apply_assist(self, time: float) -> None:
         assist = self.assist
         if assist is None:
             return
-        stride = self.person.stride_time
+        dt = self.config.substeps * self.model.opt.timestep
+        follow = min(1.0, dt / assist.lag_s) if assist.lag_s > 0 else 1.0
+        commanded_at = time - assist.delay_s
         for i, side in enumerate(SIDES):
-            hs = self._hs[side]
-            torque = 0.0
-            if hs:
-                s = (time - hs[-1]) / stride
-                if assist.p <= s <= assist.s_off:
-                    torque = -assist.peak_nm
-            self._exo[i] = torque
-            self.data.qfrc_applied[self._ankle_dofs[i]] = torque
+            hs = [t for t in self._hs[side][-7:] if t <= commanded_at]
+            target = 0.0
+            toed_off = bool(hs) and any(hs[-1] < t <= commanded_at for t in self._to[side][-2:])
+            if len(hs) >= 2 and not toed_off:
+                # The device's own phase estimate: a 5-stride moving average of this leg's
+                # stride times from the force plates (the seed's controller).
+                recent = hs[-6:]
+                stride = (recent[-1] - recent[0]) / (len(recent) - 1)
+                s = (commanded_at - hs[-1]) / stride
+                if s >= assist.p:
+                    target = -assist.peak_nm
+            self._exo[i] += follow * (target - self._exo[i])
+            self.data.qfrc_applied[self._ankle_dofs[i]] = self._exo[i]

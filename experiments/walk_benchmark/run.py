@@ -3,14 +3,21 @@
 Runs one walk at a time (one process: the machine is shared) and writes one JSON object per walk
 to `results.jsonl` next to this file, then prints the gait table in Markdown. Usage:
 
-    python experiments/walk_benchmark/run.py [--minutes 60] [--subjects 0-7] [--onsets 0.1 0.35 0.6]
+    python experiments/walk_benchmark/run.py [--minutes 60] [--subjects 0-7]
+        [--onsets 0.1 0.35 0.6] [--events-minutes 10]
+
+It first checks the force plates' gait events against the simulator's contact changes over
+`--events-minutes` of subject 0's walk.
 """
 
 import argparse
 import json
 from pathlib import Path
 
+from sim.eventcheck import check_events
+from sim.subjects import subject
 from sim.walk import WalkConfig, walk
+from sim.walker import Walker
 
 HERE = Path(__file__).resolve().parent
 COLUMNS = [
@@ -58,8 +65,14 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--subjects", type=_subjects, default=list(range(8)))
     parser.add_argument("--onsets", type=float, nargs="*", default=[0.10, 0.35, 0.60])
+    parser.add_argument("--events-minutes", type=float, default=10.0)
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
+    if args.events_minutes > 0:
+        walker = Walker(subject(0))
+        check = check_events(walker, 60.0 * args.events_minutes)
+        print(f"events over {args.events_minutes:g} min, subject 0: {check} ok={check.ok} "
+              f"fell={walker.fell}", flush=True)
     rows = []
     with args.out.open("w") as out:
         for number in args.subjects:
@@ -68,6 +81,7 @@ def main() -> None:
                         for p in args.onsets]
             for config in configs:
                 result = walk(config)
+                print(json.dumps(result), flush=True)
                 rows.append(result)
                 out.write(json.dumps(result) + "\n")
                 out.flush()

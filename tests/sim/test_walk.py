@@ -1,0 +1,76 @@
+"""Walking: gait events against the simulator's contacts, and short walks of two subjects.
+
+These are the CI walks (about 60 simulated seconds per subject); the 60-minute walks are
+`experiments/walk_benchmark/`.
+"""
+
+import numpy as np
+import pytest
+
+from sim.eventcheck import check_events
+from sim.subjects import subject
+from sim.walk import WalkConfig, walk
+from sim.walker import Walker
+
+pytestmark = pytest.mark.slow
+
+
+def test_force_plate_events_match_true_contact_changes() -> None:
+    walker = Walker(subject(0))
+    check = check_events(walker, 60.0)
+    assert not walker.fell
+    assert check.true_events > 80
+    # One event per true change, none doubled or missed, each within 20 ms.
+    assert check.ok, check
+    # The swing foot may brush the floor now and then, but not every stride.
+    assert check.blips < 0.1 * check.true_events
+
+
+@pytest.fixture(scope="module", params=[0, 5])
+def minute_walk(request: pytest.FixtureRequest) -> dict:
+    """One scored minute (after the 20 s warm-up) of subjects 0 and 5, unassisted."""
+    return walk(WalkConfig(subject=request.param, minutes=1.0))
+
+
+def test_short_walk_does_not_fall_and_runs_fast(minute_walk: dict) -> None:
+    assert not minute_walk["fell"]
+    assert minute_walk["strides"] > 40
+    assert 1.05 <= minute_walk["speed_mps"] <= 1.25
+    assert minute_walk["steps_per_s"] >= 0.5 * minute_walk["bare_steps_per_s"]
+    assert minute_walk["realtime_factor"] >= 60.0
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not met yet: the tuned tracking person walks at about 1.14 m/s with 0.85-0.98 s strides, "
+    "toe off at 0.54-0.56, ankle power 5-8 W/kg and net metabolic power 8.5-9.2 W/kg "
+    "(experiments/walk_benchmark/README.md)"))
+def test_short_walk_is_human_like(minute_walk: dict) -> None:
+    assert 1.15 <= minute_walk["speed_mps"] <= 1.25
+    assert 0.95 <= minute_walk["stride_time_s"] <= 1.25
+    assert 0.58 <= minute_walk["toe_off_fraction"] <= 0.68
+    assert 1.2 <= minute_walk["peak_ankle_moment_nm_per_kg"] <= 1.8
+    assert 2.0 <= minute_walk["peak_ankle_power_w_per_kg"] <= 4.5
+    assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
+
+
+def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
+    share = minute_walk["late_stance_positive_work_share"]
+    assert share["ankle"] > max(share["hip"], share["knee"])
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not met yet: with the ideal assist at 50% of the unassisted peak moment the walker falls "
+    "within seconds of the device switching on, for onsets 0.10 and 0.60 alike"))
+@pytest.mark.parametrize("p", [0.10, 0.60])
+def test_walker_keeps_walking_with_assistance(p: float) -> None:
+    assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5))
+    assert not assisted["fell"]
+    assert 1.1 <= assisted["speed_mps"] <= 1.3
+
+
+def test_walk_is_deterministic() -> None:
+    first = walk(WalkConfig(subject=2, minutes=0.2))
+    second = walk(WalkConfig(subject=2, minutes=0.2))
+    keys = ["speed_mps", "stride_time_s", "metabolic_net_w_per_kg", "physics_steps"]
+    assert [first[k] for k in keys] == [second[k] for k in keys]
+    assert np.isfinite(first["metabolic_gross_w_per_kg"])
