@@ -16,11 +16,15 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     mode.add_argument("--no-exo", action="store_true", help="walk without a device (default)")
     parser.add_argument("--minutes", type=float, default=1.0,
                         help="scored walking time after a 20 s warm-up (default 1)")
+    parser.add_argument("--assist-fraction", type=float, default=0.5,
+                        help="powered: device torque as a fraction of the warm-up's peak ankle "
+                             "moment (default 0.5)")
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     exo = "powered" if args.p is not None else "unpowered" if args.unpowered else "none"
-    config = WalkConfig(subject=args.subject, exo=exo, p=args.p, minutes=args.minutes)
+    config = WalkConfig(subject=args.subject, exo=exo, p=args.p, minutes=args.minutes,
+                        assist_fraction=args.assist_fraction)
     return walk(config, progress)
 
 

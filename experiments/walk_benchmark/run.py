@@ -4,7 +4,7 @@ Runs one walk at a time (one process: the machine is shared) and writes one JSON
 to `results.jsonl` next to this file, then prints the gait table in Markdown. Usage:
 
     python experiments/walk_benchmark/run.py [--minutes 60] [--subjects 0-7]
-        [--onsets 0.1 0.35 0.6] [--events-minutes 10]
+        [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10] [--out FILE]
 
 It first checks the force plates' gait events against the simulator's contact changes over
 `--events-minutes` of subject 0's walk.
@@ -65,7 +65,11 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--subjects", type=_subjects, default=list(range(8)))
     parser.add_argument("--onsets", type=float, nargs="*", default=[0.10, 0.35, 0.60])
+    parser.add_argument("--assist-fraction", type=float, default=0.5,
+                        help="device torque as a fraction of the unassisted peak ankle moment")
     parser.add_argument("--events-minutes", type=float, default=10.0)
+    parser.add_argument("--no-unassisted", dest="unassisted", action="store_false",
+                        help="skip the unassisted walks")
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
     if args.events_minutes > 0:
@@ -76,8 +80,9 @@ def main() -> None:
     rows = []
     with args.out.open("w") as out:
         for number in args.subjects:
-            configs = [WalkConfig(subject=number, minutes=args.minutes)]
-            configs += [WalkConfig(subject=number, exo="powered", p=p, minutes=args.minutes)
+            configs = [WalkConfig(subject=number, minutes=args.minutes)] if args.unassisted else []
+            configs += [WalkConfig(subject=number, exo="powered", p=p, minutes=args.minutes,
+                                   assist_fraction=args.assist_fraction)
                         for p in args.onsets]
             for config in configs:
                 result = walk(config)
