@@ -6,11 +6,12 @@ PD law plus feedforward:
 
 * stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
   regulator, plus a low-gain PD on the normative ankle angle;
-* stance knee: a compliant PD on the normative knee angle (the loading response);
+* stance knee: a PD on the normative knee angle (meant as a compliant loading response; the
+  CMA-ES search made it stiff, see `experiments/walk_benchmark/README.md`);
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
   the swing hip's reaction on the trunk;
 * swing hip: the normative thigh angle in the world frame plus foot placement
-  c_d * d + c_v * (v - v_target) (d: centre of mass ahead of the stance ankle);
+  c_d * d + c_v * (v - v_target) (d: hip ahead of the stance ankle, v: hip velocity);
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
 
 The person responds to an exoskeleton in two ways. At once, its ankle feedforward drops by a
@@ -49,6 +50,16 @@ REFERENCE_TOE_OFF = 0.62
 
 class Person(Protocol):
     """What a walker needs of a person: joint torques from the body's state, each control tick."""
+
+    stance: dict[str, bool]
+    target_speed: float
+
+    @property
+    def trunk_lean_rad(self) -> float:
+        """The trunk's forward lean the walk starts with."""
+
+    def phase(self, side: str, time: float) -> float:
+        """The leg's gait phase (0 at its heel strike, 1 at the next)."""
 
     def reset(self, time: float) -> None:
         """Start walking at `time` with the right leg at heel strike."""
@@ -107,12 +118,14 @@ class TrackingGains:
 class TrackingPerson:
     """Route (a): phase-based tracking of normative joint angles; see the module docstring."""
 
-    def __init__(self, mass_kg: float, leg_length_m: float, stride_time_s: float,
-                 adapt_strides: float, gains: TrackingGains | None = None,
+    def __init__(self, mass_kg: float, thigh_m: float, shank_m: float, leg_length_m: float,
+                 stride_time_s: float, adapt_strides: float, gains: TrackingGains | None = None,
                  target_speed_mps: float = 1.2, reflex_unloading: float = 0.5) -> None:
         self.gains = gains or TrackingGains()
+        # Segment lengths for the planar kinematics of foot placement.
+        self._thigh_len = thigh_m
+        self._shank_len = shank_m
         self.mass = mass_kg
-        self.leg = leg_length_m
         self.nominal_stride = stride_time_s
         self.adapt_rate = 1.0 / adapt_strides
         self.reflex_unloading = check_range("reflex_unloading", reflex_unloading, 0.0, 1.0)
@@ -156,8 +169,12 @@ class TrackingPerson:
     def commands(self) -> tuple[list[float], list[float], list[float]]:
         return self._ctrl, self._kp, self._kd
 
+    @property
+    def trunk_lean_rad(self) -> float:
+        return self.gains.torso_lean_deg * DEG
+
     def phase(self, side: str, time: float) -> float:
-        """Time since the leg's heel strike over the mean stride time, clamped below 1."""
+        """Time since the leg's heel strike over the preferred stride time, clamped below 1."""
         return min((time - self.last_hs[side]) / self.stride_time, 0.999)
 
     def reference_phase(self, side: str, time: float) -> float:
@@ -272,8 +289,3 @@ class TrackingPerson:
         thigh = qpos[j] - pitch
         shank = thigh - qpos[j + 1]
         return qpos[0] + self._thigh_len * math.sin(thigh) + self._shank_len * math.sin(shank)
-
-    def set_segments(self, thigh_m: float, shank_m: float) -> None:
-        """Segment lengths for the planar kinematics of foot placement."""
-        self._thigh_len = thigh_m
-        self._shank_len = shank_m

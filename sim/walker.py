@@ -18,7 +18,7 @@ from sim.body import SIDES, build_model
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
-from sim.person import DEG, PHASE_BINS, TrackingGains, TrackingPerson
+from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
 from sim.subjects import Subject
 
 # Preferred stride time at 1.2 m/s for the nominal subject (Winter 1991: natural cadence about
@@ -81,7 +81,7 @@ class Walker:
     def __init__(self, subject: Subject, config: WalkerConfig | None = None,
                  gains: TrackingGains | None = None, assist: AnkleAssist | None = None,
                  detector: DetectorConfig | None = None,
-                 metabolic: MetabolicConfig | None = None) -> None:
+                 metabolic: MetabolicConfig | None = None, person: Person | None = None) -> None:
         self.subject = subject
         self.config = config or WalkerConfig()
         self.model = build_model(subject.body)
@@ -89,9 +89,11 @@ class Walker:
         self.plates = ForcePlates(self.model, detector)
         body = subject.body
         stride = NOMINAL_STRIDE_S * math.sqrt(body.leg_length / NOMINAL_LEG_M)
-        self.person = TrackingPerson(body.mass_kg, body.leg_length, stride,
-                                     subject.adapt_strides, gains)
-        self.person.set_segments(body.thigh_length, body.shank_length)
+        # `person` replaces the default tracking controller (any `Person`); `gains` tune the
+        # default one.
+        self.person: Person = person or TrackingPerson(
+            body.mass_kg, body.thigh_length, body.shank_length, body.leg_length, stride,
+            subject.adapt_strides, gains)
         self.assist = assist
         self._ankle_dofs = [self.model.joint(f"ankle_{s}").dofadr[0] for s in SIDES]
         self._hs: dict[str, list[float]] = {s: [] for s in SIDES}
@@ -142,7 +144,7 @@ class Walker:
         m, d = self.model, self.data
         person = self.person
         person.reset(0.0)
-        lean = person.gains.torso_lean_deg * DEG
+        lean = person.trunk_lean_rad
         d.qpos[2] = lean
         for i, s in enumerate((0.0, 0.5)):
             n = int(s * PHASE_BINS)

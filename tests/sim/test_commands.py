@@ -1,0 +1,27 @@
+"""`bilo walk` through the real command line: the keys of interface.md and clean errors."""
+
+import json
+
+import pytest
+
+from bilo.cli import main
+
+KEYS = {"subject", "p", "exo", "minutes", "fell", "speed_mps", "stride_time_s",
+        "toe_off_fraction", "peak_ankle_moment_nm_per_kg", "peak_ankle_power_w_per_kg",
+        "exo_peak_torque_nm_per_kg", "metabolic_gross_w_per_kg", "metabolic_net_w_per_kg",
+        "physics_steps", "steps_per_s", "bare_steps_per_s", "realtime_factor"}
+
+
+def test_walk_json_has_the_interface_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["walk", "--subject", "2", "--p", "0.3", "--minutes", "0.1", "--json",
+                 "--quiet", "--assist-fraction", "0.3"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) >= KEYS
+    assert result["exo"] == "powered"
+    assert result["p"] == 0.3
+    assert result["metabolic_gross_w_per_kg"] > result["metabolic_net_w_per_kg"] > 0
+
+
+def test_walk_rejects_an_onset_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["walk", "--p", "0.9", "--quiet"]) == 2
+    assert "p must be in [0, 0.63]" in capsys.readouterr().err
