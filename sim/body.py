@@ -84,8 +84,9 @@ class Anthropometry:
         return (SHOULDER_HEIGHT - HIP_HEIGHT) * self.height_m
 
 
-def _segment(body: mujoco.MjsBody, mass: float, length: float, com_from_top: float,
-             gyration: float) -> None:
+def _segment(
+    body: mujoco.MjsBody, mass: float, length: float, com_from_top: float, gyration: float
+) -> None:
     """Set a hanging segment's inertial properties (its proximal end at the body origin)."""
     body.mass = mass
     body.ipos = np.array([0.0, 0.0, -com_from_top * length])
@@ -133,8 +134,9 @@ def build_spec(body_size: Anthropometry) -> mujoco.MjSpec:
         foot.ipos = np.array([0.5 * (heel_x + ball_x), 0.0, 0.5 * sole_z])
         i_foot = foot.mass * (FOOT[2] * foot_len) ** 2
         foot.inertia = np.array([i_foot, i_foot, 0.1 * i_foot])
-        spec.geom(f"foot_{side}").fromto = np.array([heel_x, 0.0, sole_z, ball_x + 0.03, 0.0,
-                                                     sole_z])
+        spec.geom(f"foot_{side}").fromto = np.array(
+            [heel_x, 0.0, sole_z, ball_x + 0.03, 0.0, sole_z]
+        )
         spec.geom(f"heel_{side}").pos = np.array([heel_x, 0.0, sole_z])
         spec.geom(f"toe_{side}").pos = np.array([ball_x, 0.0, sole_z])
         spec.site(f"exo_heel_{side}").pos = np.array([-0.101, 0.0, 0.0])

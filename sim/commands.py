@@ -10,21 +10,38 @@ from sim.walk import WalkConfig, walk
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--p", type=float, default=None,
-                      help="powered: actuation onset p in [0, 0.63] of the stride")
+    mode.add_argument(
+        "--p",
+        type=float,
+        default=None,
+        help="powered: actuation onset p in [0, 0.63] of the stride",
+    )
     mode.add_argument("--unpowered", action="store_true", help="wear the device, unpowered")
     mode.add_argument("--no-exo", action="store_true", help="walk without a device (default)")
-    parser.add_argument("--minutes", type=float, default=1.0,
-                        help="scored walking time after a 20 s warm-up (default 1)")
-    parser.add_argument("--assist-fraction", type=float, default=0.5,
-                        help="powered: device torque as a fraction of the warm-up's peak ankle "
-                             "moment (default 0.5)")
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        default=1.0,
+        help="scored walking time after a 20 s warm-up (default 1)",
+    )
+    parser.add_argument(
+        "--assist-fraction",
+        type=float,
+        default=0.5,
+        help="powered: device torque as a fraction of the warm-up's peak ankle "
+        "moment (default 0.5)",
+    )
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     exo = "powered" if args.p is not None else "unpowered" if args.unpowered else "none"
-    config = WalkConfig(subject=args.subject, exo=exo, p=args.p, minutes=args.minutes,
-                        assist_fraction=args.assist_fraction)
+    config = WalkConfig(
+        subject=args.subject,
+        exo=exo,
+        p=args.p,
+        minutes=args.minutes,
+        assist_fraction=args.assist_fraction,
+    )
     return walk(config, progress)
 
 
@@ -34,21 +51,24 @@ def _summarize(result: Result) -> str:
         return "n/a" if value is None else f"{value:.{digits}f}"
 
     status = f"FELL at {result['fell_at_s']:.1f} s" if result["fell"] else "no fall"
-    return "\n".join([
-        f"subject {result['subject']}, exo {result['exo']}"
-        + (f" p={result['p']:.2f}" if result["p"] is not None else "")
-        + f", {result['minutes']:g} min: {status}",
-        f"  speed {fmt('speed_mps')} m/s, stride {fmt('stride_time_s')} s, "
-        f"toe off {fmt('toe_off_fraction')}",
-        f"  peak ankle moment {fmt('peak_ankle_moment_nm_per_kg')} N m/kg, "
-        f"power {fmt('peak_ankle_power_w_per_kg')} W/kg, "
-        f"device {fmt('exo_peak_torque_nm_per_kg')} N m/kg",
-        f"  metabolic net {fmt('metabolic_net_w_per_kg')} W/kg "
-        f"(gross {fmt('metabolic_gross_w_per_kg')}, rigid-joint formula "
-        f"{fmt('metabolic_raw_rigid_net_w_per_kg')})",
-        f"  {result['steps_per_s']:.0f} steps/s vs bare mj_step {result['bare_steps_per_s']:.0f}; "
-        f"{result['realtime_factor']:.0f}x real time",
-    ])
+    return "\n".join(
+        [
+            f"subject {result['subject']}, exo {result['exo']}"
+            + (f" p={result['p']:.2f}" if result["p"] is not None else "")
+            + f", {result['minutes']:g} min: {status}",
+            f"  speed {fmt('speed_mps')} m/s, stride {fmt('stride_time_s')} s, "
+            f"toe off {fmt('toe_off_fraction')}",
+            f"  peak ankle moment {fmt('peak_ankle_moment_nm_per_kg')} N m/kg, "
+            f"power {fmt('peak_ankle_power_w_per_kg')} W/kg, "
+            f"device {fmt('exo_peak_torque_nm_per_kg')} N m/kg",
+            f"  metabolic net {fmt('metabolic_net_w_per_kg')} W/kg "
+            f"(gross {fmt('metabolic_gross_w_per_kg')}, rigid-joint formula "
+            f"{fmt('metabolic_raw_rigid_net_w_per_kg')})",
+            f"  {result['steps_per_s']:.0f} steps/s vs bare mj_step "
+            f"{result['bare_steps_per_s']:.0f}; "
+            f"{result['realtime_factor']:.0f}x real time",
+        ]
+    )
 
 
 WALK = Command(

@@ -27,8 +27,10 @@ class EventCheck:
     @property
     def ok(self) -> bool:
         """One detected event per true change, same leg and kind, each within the tolerance."""
-        return (self.true_events == self.detected_events == self.matched
-                and self.worst_error_s <= TOLERANCE_S)
+        return (
+            self.true_events == self.detected_events == self.matched
+            and self.worst_error_s <= TOLERANCE_S
+        )
 
 
 def _true_changes(walker: Walker, seconds: float) -> tuple[list[tuple[float, str, str]], int]:
@@ -63,8 +65,9 @@ def check_events(walker: Walker, seconds: float) -> EventCheck:
     true = [c for c in true if c[0] > 1.0]
     detected = [(e.time, e.side, e.kind) for e in walker.events if e.time > 1.0]
     matched, worst = 0, 0.0
-    for (t_det, side_det, kind_det), (t_true, side_true, kind_true) in zip(detected, true,
-                                                                             strict=False):
+    for (t_det, side_det, kind_det), (t_true, side_true, kind_true) in zip(
+        detected, true, strict=False
+    ):
         if (side_det, kind_det) != (side_true, kind_true):
             break
         matched += 1

@@ -102,8 +102,9 @@ class ForcePlates:
         """Whether the detector currently counts `side` as on the ground."""
         return self._feet[side].loaded
 
-    def true_contact(self, model: mujoco.MjModel, data: mujoco.MjData,
-                     floor_n: float = 1.0) -> np.ndarray:
+    def true_contact(
+        self, model: mujoco.MjModel, data: mujoco.MjData, floor_n: float = 1.0
+    ) -> np.ndarray:
         """The simulator's own view: does each foot press on the floor now? (For tests.)
 
         A foot counts as touching when its contacts carry more than `floor_n` newtons of normal

@@ -40,8 +40,16 @@ class Stride:
 
 
 class _Accumulator:
-    __slots__ = ("ankle_work", "exo", "hip_work", "knee_work", "moment", "power", "start",
-                 "toe_off")
+    __slots__ = (
+        "ankle_work",
+        "exo",
+        "hip_work",
+        "knee_work",
+        "moment",
+        "power",
+        "start",
+        "toe_off",
+    )
 
     def __init__(self, start: float) -> None:
         self.start = start
@@ -69,13 +77,30 @@ class GaitRecorder:
                     acc.toe_off = event.time
                 continue
             if acc is not None:
-                self.strides.append(Stride(event.side, acc.start, event.time, acc.toe_off,
-                                           acc.moment, acc.power, acc.exo, acc.ankle_work,
-                                           acc.hip_work, acc.knee_work))
+                self.strides.append(
+                    Stride(
+                        event.side,
+                        acc.start,
+                        event.time,
+                        acc.toe_off,
+                        acc.moment,
+                        acc.power,
+                        acc.exo,
+                        acc.ankle_work,
+                        acc.hip_work,
+                        acc.knee_work,
+                    )
+                )
             self._open[event.side] = _Accumulator(event.time)
 
-    def sample(self, dt: float, torques: list[float], velocities: list[float],
-               exo: tuple[float, float], late_stance: tuple[bool, bool]) -> None:
+    def sample(
+        self,
+        dt: float,
+        torques: list[float],
+        velocities: list[float],
+        exo: tuple[float, float],
+        late_stance: tuple[bool, bool],
+    ) -> None:
         """One tick: the person's joint torques and velocities (hip, knee, ankle; right, left)."""
         for i, side in enumerate(SIDES):
             acc = self._open[side]
@@ -122,8 +147,16 @@ def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
         nan = float("nan")
         return GaitSummary(0, nan, nan, nan, nan, nan, nan, nan, nan)
     toe = [s.toe_off_fraction for s in strides if s.toe_off_fraction is not None]
-    work = np.array([[s.positive_ankle_work_late_stance_j, s.positive_hip_work_late_stance_j,
-                      s.positive_knee_work_late_stance_j] for s in strides]).sum(axis=0)
+    work = np.array(
+        [
+            [
+                s.positive_ankle_work_late_stance_j,
+                s.positive_hip_work_late_stance_j,
+                s.positive_knee_work_late_stance_j,
+            ]
+            for s in strides
+        ]
+    ).sum(axis=0)
     share = work / work.sum() if work.sum() > 0 else np.full(3, np.nan)
     return GaitSummary(
         strides=len(strides),
@@ -131,10 +164,8 @@ def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
         toe_off_fraction=float(np.mean(toe)) if toe else float("nan"),
         peak_ankle_moment_nm_per_kg=float(np.mean([s.peak_ankle_moment_nm for s in strides]))
         / mass_kg,
-        peak_ankle_power_w_per_kg=float(np.mean([s.peak_ankle_power_w for s in strides]))
-        / mass_kg,
-        exo_peak_torque_nm_per_kg=float(np.mean([s.peak_exo_torque_nm for s in strides]))
-        / mass_kg,
+        peak_ankle_power_w_per_kg=float(np.mean([s.peak_ankle_power_w for s in strides])) / mass_kg,
+        exo_peak_torque_nm_per_kg=float(np.mean([s.peak_exo_torque_nm for s in strides])) / mass_kg,
         late_stance_work_share_ankle=float(share[0]),
         late_stance_work_share_hip=float(share[1]),
         late_stance_work_share_knee=float(share[2]),

@@ -52,8 +52,13 @@ class MetabolicConfig:
         check_range("eta_positive", self.eta_positive, 0.0, 1.0, low_open=True)
         check_range("eta_negative", self.eta_negative, 0.0, 10.0, low_open=True)
         check_range("standing_w_per_kg", self.standing_w_per_kg, 0.0, 5.0)
-        check_range("tendon_stiffness_nm_per_rad_per_kg",
-                    self.tendon_stiffness_nm_per_rad_per_kg, 0.0, 1e4, low_open=True)
+        check_range(
+            "tendon_stiffness_nm_per_rad_per_kg",
+            self.tendon_stiffness_nm_per_rad_per_kg,
+            0.0,
+            1e4,
+            low_open=True,
+        )
 
 
 class MetabolicModel:

@@ -64,9 +64,15 @@ class Person(Protocol):
     def reset(self, time: float) -> None:
         """Start walking at `time` with the right leg at heel strike."""
 
-    def control(self, time: float, qpos: list[float], qvel: list[float],
-                grf: tuple[float, float], events: list[GaitEvent],
-                exo_torque: tuple[float, float]) -> None:
+    def control(
+        self,
+        time: float,
+        qpos: list[float],
+        qvel: list[float],
+        grf: tuple[float, float],
+        events: list[GaitEvent],
+        exo_torque: tuple[float, float],
+    ) -> None:
         """Compute this tick's actuator commands (read through `commands`)."""
 
     @property
@@ -118,9 +124,18 @@ class TrackingGains:
 class TrackingPerson:
     """Route (a): phase-based tracking of normative joint angles; see the module docstring."""
 
-    def __init__(self, mass_kg: float, thigh_m: float, shank_m: float, leg_length_m: float,
-                 stride_time_s: float, adapt_strides: float, gains: TrackingGains | None = None,
-                 target_speed_mps: float = 1.2, reflex_unloading: float = 0.5) -> None:
+    def __init__(
+        self,
+        mass_kg: float,
+        thigh_m: float,
+        shank_m: float,
+        leg_length_m: float,
+        stride_time_s: float,
+        adapt_strides: float,
+        gains: TrackingGains | None = None,
+        target_speed_mps: float = 1.2,
+        reflex_unloading: float = 0.5,
+    ) -> None:
         self.gains = gains or TrackingGains()
         # Segment lengths for the planar kinematics of foot placement.
         self._thigh_len = thigh_m
@@ -183,7 +198,8 @@ class TrackingPerson:
             return min((time - self.last_hs[side]) / self.stride_time, REFERENCE_TOE_OFF)
         swing = (1.0 - REFERENCE_TOE_OFF) * self.stride_time
         return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
-            (time - self.last_to[side]) / swing, 0.999)
+            (time - self.last_to[side]) / swing, 0.999
+        )
 
     def _heel_strike(self, side: str, time: float) -> None:
         self.last_hs[side] = time
@@ -204,9 +220,15 @@ class TrackingPerson:
         self._exo_sum[side][:] = 0.0
         count[:] = 0.0
 
-    def control(self, time: float, qpos: list[float], qvel: list[float],
-                grf: tuple[float, float], events: list[GaitEvent],
-                exo_torque: tuple[float, float]) -> None:
+    def control(
+        self,
+        time: float,
+        qpos: list[float],
+        qvel: list[float],
+        grf: tuple[float, float],
+        events: list[GaitEvent],
+        exo_torque: tuple[float, float],
+    ) -> None:
         g = self.gains
         x, _, pitch = qpos[0], qpos[1], qpos[2]
         vx, pitch_d = qvel[0], qvel[2]
@@ -228,15 +250,23 @@ class TrackingPerson:
         dt = time - self._last_time
         self._last_time = time
         self._speed += (vx - self._speed) * min(1.0, dt / self.stride_time)
-        self._push_integral = min(max(self._push_integral + g.speed_push_integral * (
-            self.target_speed - self._speed) * dt, -0.5), 0.5)
-        push = g.push_off * (1.0 + g.speed_push_gain * (self.target_speed - self._speed)
-                             + self._push_integral)
+        self._push_integral = min(
+            max(
+                self._push_integral
+                + g.speed_push_integral * (self.target_speed - self._speed) * dt,
+                -0.5,
+            ),
+            0.5,
+        )
+        push = g.push_off * (
+            1.0 + g.speed_push_gain * (self.target_speed - self._speed) + self._push_integral
+        )
         thigh_offset = g.swing_thigh_offset_deg * DEG
         k, b = self._k, self._b
         ctrl, kp, kd = self._ctrl, self._kp, self._kd
-        torso_torque = -(g.torso_kp * k * (pitch - g.torso_lean_deg * DEG)
-                         + g.torso_kd * b * pitch_d)
+        torso_torque = -(
+            g.torso_kp * k * (pitch - g.torso_lean_deg * DEG) + g.torso_kd * b * pitch_d
+        )
         stride = self.stride_time
         swing_hip_torque = 0.0
         stance_sides = []

@@ -114,7 +114,8 @@ def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]
         "metabolic_gross_w_per_kg": walker.metabolics.gross_w_per_kg() if metabolic_ok else None,
         "metabolic_net_w_per_kg": walker.metabolics.net_w_per_kg() if metabolic_ok else None,
         "metabolic_raw_rigid_net_w_per_kg": (
-            walker.metabolics.raw_net_w_per_kg() if metabolic_ok else None),
+            walker.metabolics.raw_net_w_per_kg() if metabolic_ok else None
+        ),
         "metabolic_standing_w_per_kg": walker.metabolics.config.standing_w_per_kg,
         "late_stance_positive_work_share": {
             "ankle": _finite(scored.late_stance_work_share_ankle),

@@ -78,10 +78,16 @@ class AnkleAssist:
 class Walker:
     """One subject walking; see the module docstring."""
 
-    def __init__(self, subject: Subject, config: WalkerConfig | None = None,
-                 gains: TrackingGains | None = None, assist: AnkleAssist | None = None,
-                 detector: DetectorConfig | None = None,
-                 metabolic: MetabolicConfig | None = None, person: Person | None = None) -> None:
+    def __init__(
+        self,
+        subject: Subject,
+        config: WalkerConfig | None = None,
+        gains: TrackingGains | None = None,
+        assist: AnkleAssist | None = None,
+        detector: DetectorConfig | None = None,
+        metabolic: MetabolicConfig | None = None,
+        person: Person | None = None,
+    ) -> None:
         self.subject = subject
         self.config = config or WalkerConfig()
         self.model = build_model(subject.body)
@@ -92,8 +98,14 @@ class Walker:
         # `person` replaces the default tracking controller (any `Person`); `gains` tune the
         # default one.
         self.person: Person = person or TrackingPerson(
-            body.mass_kg, body.thigh_length, body.shank_length, body.leg_length, stride,
-            subject.adapt_strides, gains)
+            body.mass_kg,
+            body.thigh_length,
+            body.shank_length,
+            body.leg_length,
+            stride,
+            subject.adapt_strides,
+            gains,
+        )
         self.assist = assist
         self._ankle_dofs = [self.model.joint(f"ankle_{s}").dofadr[0] for s in SIDES]
         self._hs: dict[str, list[float]] = {s: [] for s in SIDES}
@@ -166,15 +178,18 @@ class Walker:
         bias = m.actuator_biasprm
         substeps = self.config.substeps
         # root_z slides relative to the pelvis body's rest height.
-        fall_z = (self.config.fall_height * self.subject.body.leg_length
-                  - m.body_pos[m.body("pelvis").id][2])
+        fall_z = (
+            self.config.fall_height * self.subject.body.leg_length
+            - m.body_pos[m.body("pelvis").id][2]
+        )
         for _ in range(ticks):
             if self.fell:
                 return
             events = plates.update(d)
             for event in events:
                 (self._hs if event.kind == "heel_strike" else self._to)[event.side].append(
-                    event.time)
+                    event.time
+                )
             self.gait.events(events)
             grf = plates.vertical(d)
             qpos = d.qpos.tolist()
@@ -191,8 +206,10 @@ class Walker:
             bias[:6, 2] = kd
             torques = d.actuator_force[:6].tolist()
             velocities = qvel[3:9]
-            late = (person.stance["r"] and person.phase("r", time) >= LATE_STANCE,
-                    person.stance["l"] and person.phase("l", time) >= LATE_STANCE)
+            late = (
+                person.stance["r"] and person.phase("r", time) >= LATE_STANCE,
+                person.stance["l"] and person.phase("l", time) >= LATE_STANCE,
+            )
             dt = substeps * m.opt.timestep
             self.gait.sample(dt, torques, velocities, (self._exo[0], self._exo[1]), late)
             self.metabolic_power_w = self.metabolics.sample(dt, torques, velocities)

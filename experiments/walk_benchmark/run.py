@@ -47,11 +47,16 @@ def _subjects(text: str) -> list[int]:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| " + " | ".join(title for _, title, _ in COLUMNS) + " |",
-             "|" + " --- |" * len(COLUMNS)]
+    lines = [
+        "| " + " | ".join(title for _, title, _ in COLUMNS) + " |",
+        "|" + " --- |" * len(COLUMNS),
+    ]
     for row in rows:
-        row = dict(row, ankle_share=row["late_stance_positive_work_share"]["ankle"],
-                   ratio=row["steps_per_s"] / row["bare_steps_per_s"])
+        row = dict(
+            row,
+            ankle_share=row["late_stance_positive_work_share"]["ankle"],
+            ratio=row["steps_per_s"] / row["bare_steps_per_s"],
+        )
         cells = []
         for key, _, fmt in COLUMNS:
             value = row.get(key)
@@ -65,25 +70,40 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--subjects", type=_subjects, default=list(range(8)))
     parser.add_argument("--onsets", type=float, nargs="*", default=[0.10, 0.35, 0.60])
-    parser.add_argument("--assist-fraction", type=float, default=0.5,
-                        help="device torque as a fraction of the unassisted peak ankle moment")
+    parser.add_argument(
+        "--assist-fraction",
+        type=float,
+        default=0.5,
+        help="device torque as a fraction of the unassisted peak ankle moment",
+    )
     parser.add_argument("--events-minutes", type=float, default=10.0)
-    parser.add_argument("--no-unassisted", dest="unassisted", action="store_false",
-                        help="skip the unassisted walks")
+    parser.add_argument(
+        "--no-unassisted", dest="unassisted", action="store_false", help="skip the unassisted walks"
+    )
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
     if args.events_minutes > 0:
         walker = Walker(subject(0))
         check = check_events(walker, 60.0 * args.events_minutes)
-        print(f"events over {args.events_minutes:g} min, subject 0: {check} ok={check.ok} "
-              f"fell={walker.fell}", flush=True)
+        print(
+            f"events over {args.events_minutes:g} min, subject 0: {check} ok={check.ok} "
+            f"fell={walker.fell}",
+            flush=True,
+        )
     rows = []
     with args.out.open("w") as out:
         for number in args.subjects:
             configs = [WalkConfig(subject=number, minutes=args.minutes)] if args.unassisted else []
-            configs += [WalkConfig(subject=number, exo="powered", p=p, minutes=args.minutes,
-                                   assist_fraction=args.assist_fraction)
-                        for p in args.onsets]
+            configs += [
+                WalkConfig(
+                    subject=number,
+                    exo="powered",
+                    p=p,
+                    minutes=args.minutes,
+                    assist_fraction=args.assist_fraction,
+                )
+                for p in args.onsets
+            ]
             for config in configs:
                 result = walk(config)
                 print(json.dumps(result), flush=True)

@@ -6,15 +6,46 @@ import pytest
 
 from bilo.cli import main
 
-KEYS = {"subject", "p", "exo", "minutes", "fell", "speed_mps", "stride_time_s",
-        "toe_off_fraction", "peak_ankle_moment_nm_per_kg", "peak_ankle_power_w_per_kg",
-        "exo_peak_torque_nm_per_kg", "metabolic_gross_w_per_kg", "metabolic_net_w_per_kg",
-        "physics_steps", "steps_per_s", "bare_steps_per_s", "realtime_factor"}
+KEYS = {
+    "subject",
+    "p",
+    "exo",
+    "minutes",
+    "fell",
+    "speed_mps",
+    "stride_time_s",
+    "toe_off_fraction",
+    "peak_ankle_moment_nm_per_kg",
+    "peak_ankle_power_w_per_kg",
+    "exo_peak_torque_nm_per_kg",
+    "metabolic_gross_w_per_kg",
+    "metabolic_net_w_per_kg",
+    "physics_steps",
+    "steps_per_s",
+    "bare_steps_per_s",
+    "realtime_factor",
+}
 
 
 def test_walk_json_has_the_interface_keys(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["walk", "--subject", "2", "--p", "0.3", "--minutes", "0.1", "--json",
-                 "--quiet", "--assist-fraction", "0.3"]) == 0
+    assert (
+        main(
+            [
+                "walk",
+                "--subject",
+                "2",
+                "--p",
+                "0.3",
+                "--minutes",
+                "0.1",
+                "--json",
+                "--quiet",
+                "--assist-fraction",
+                "0.3",
+            ]
+        )
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
     assert set(result) >= KEYS
     assert result["exo"] == "powered"

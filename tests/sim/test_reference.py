@@ -8,8 +8,11 @@ from sim import reference
 
 @pytest.mark.parametrize(
     "curve, points",
-    [(reference.HIP, reference.HIP_DEG), (reference.KNEE, reference.KNEE_DEG),
-     (reference.ANKLE, reference.ANKLE_DEG)],
+    [
+        (reference.HIP, reference.HIP_DEG),
+        (reference.KNEE, reference.KNEE_DEG),
+        (reference.ANKLE, reference.ANKLE_DEG),
+    ],
 )
 def test_fit_passes_near_the_key_points(curve: reference.FourierCurve, points: list) -> None:
     errors = [abs(curve(p / 100.0) - v) for p, v in points]

@@ -40,10 +40,14 @@ def test_short_walk_does_not_fall_and_runs_fast(minute_walk: dict) -> None:
     assert minute_walk["realtime_factor"] >= 60.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not met yet: over 60 min subjects 0-7 walk at 1.13-1.15 m/s with 0.84-1.01 s strides, toe "
-    "off at 0.54-0.56, ankle power 5.4-8.1 W/kg and net metabolic power 8.5-9.2 W/kg "
-    "(experiments/walk_benchmark/README.md)"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "not met yet: over 60 min subjects 0-7 walk at 1.13-1.15 m/s with 0.84-1.01 s strides, toe "
+        "off at 0.54-0.56, ankle power 5.4-8.1 W/kg and net metabolic power 8.5-9.2 W/kg "
+        "(experiments/walk_benchmark/README.md)"
+    ),
+)
 def test_short_walk_is_human_like(minute_walk: dict) -> None:
     assert 1.15 <= minute_walk["speed_mps"] <= 1.25
     assert 0.95 <= minute_walk["stride_time_s"] <= 1.25
@@ -58,9 +62,13 @@ def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
     assert share["ankle"] > max(share["hip"], share["knee"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not met yet: with the ideal assist at 50% of the unassisted peak moment the walker falls "
-    "2-22 s after the device switches on, at every onset tried (0.10, 0.35, 0.60)"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "not met yet: with the ideal assist at 50% of the unassisted peak moment the walker falls "
+        "2-22 s after the device switches on, at every onset tried (0.10, 0.35, 0.60)"
+    ),
+)
 @pytest.mark.parametrize("p", [0.10, 0.60])
 def test_walker_keeps_walking_with_assistance(p: float) -> None:
     assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5))
@@ -71,15 +79,15 @@ def test_walker_keeps_walking_with_assistance(p: float) -> None:
 @pytest.mark.parametrize("p", [0.10, 0.60])
 def test_walker_keeps_walking_with_30_percent_assistance(p: float) -> None:
     unassisted = walk(WalkConfig(subject=1, minutes=0.5))
-    assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5,
-                               assist_fraction=0.3))
+    assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5, assist_fraction=0.3))
     assert not assisted["fell"]
     assert 1.05 <= assisted["speed_mps"] <= 1.25
     assert assisted["exo_peak_torque_nm_per_kg"] > 0.1
     if p < 0.3:
         # A long ON window lets the lagged torque reach its setting.
         assert assisted["exo_peak_torque_nm_per_kg"] == pytest.approx(
-            0.3 * unassisted["peak_ankle_moment_nm_per_kg"], rel=0.1)
+            0.3 * unassisted["peak_ankle_moment_nm_per_kg"], rel=0.1
+        )
 
 
 def test_walk_is_deterministic() -> None:
