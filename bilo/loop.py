@@ -122,6 +122,8 @@ def optimize(
             t0 = began if resume is None else resume.session_origin(began)
             resumed = resumed or resume is not None
         if breath.t_s - t0 > t_end_s:
+            if progress:
+                progress.update(t_end_s / 60.0, f"done, steps={optimizer.steps}")
             break
         t_rel = breath.t_s - t0
         if resumed:
