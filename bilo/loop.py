@@ -4,8 +4,11 @@ Time in the records is the backend's clock relative to the loop's start. A loop 
 breath that would end after `t_end_s`; that breath is not part of the session.
 """
 
+import contextlib
+import signal
+import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -20,6 +23,47 @@ from bilo.sensor import FloatArray
 
 # Fields the loop writes itself; an optimizer's state or decision must not reuse them.
 _LOOP_KEYS = frozenset({"breath", "t_s", "t_backend_s", "h_s", "y", "p_i", "resumed", "evaluated"})
+
+
+class _InterruptGuard:
+    """Holds Ctrl-C while a breath is told, recorded and observed, then raises it.
+
+    Without this, an interrupt between the optimizer's `tell` and the record's write would leave
+    the optimizer a breath ahead of its records (and the summary off by one). Outside a breath,
+    Ctrl-C interrupts at once. Signal handlers can only be set in the main thread; elsewhere
+    (e.g. a Ray task) breaths are not protected, and nothing else changes.
+    """
+
+    def __init__(self) -> None:
+        self._inside = False
+        self._pending = False
+        self._previous: Any = None
+        self._installed = threading.current_thread() is threading.main_thread()
+
+    def __enter__(self) -> "_InterruptGuard":
+        if self._installed:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._installed:
+            previous = self._previous if self._previous is not None else signal.SIG_DFL
+            signal.signal(signal.SIGINT, previous)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if not self._inside:
+            raise KeyboardInterrupt
+        self._pending = True
+
+    @contextlib.contextmanager
+    def breath(self) -> Iterator[None]:
+        self._inside = True
+        try:
+            yield
+        finally:
+            self._inside = False
+        if self._pending:
+            raise KeyboardInterrupt
 
 
 class RecordObserver(Protocol):
@@ -107,49 +151,53 @@ def optimize(
     t0: float | None = None
     t_begin = t_rel = 0.0 if resume is None else resume.last_t_s
     first = True
-    while True:
-        asked = optimizer.ask()
-        named = dict(zip(names, (float(v) for v in asked), strict=True))
-        applied = backend.set_mode(Mode.POWERED, named) if first else backend.apply(named)
-        first = False
-        if applied is None:
-            raise RunError(f"backend {type(backend).__name__} applied no setting in powered mode")
-        setting = np.array([applied[name] for name in names])
-        breath = backend.next_breath()
-        resumed = breath.resumed
-        if t0 is None:
-            began = breath.t_s - breath.h_s
-            t0 = began if resume is None else resume.session_origin(began)
-            resumed = resumed or resume is not None
-        if breath.t_s - t0 > t_end_s:
+    with _InterruptGuard() as guard:
+        while True:
+            asked = optimizer.ask()
+            named = dict(zip(names, (float(v) for v in asked), strict=True))
+            applied = backend.set_mode(Mode.POWERED, named) if first else backend.apply(named)
+            first = False
+            if applied is None:
+                raise RunError(
+                    f"backend {type(backend).__name__} applied no setting in powered mode"
+                )
+            setting = np.array([applied[name] for name in names])
+            breath = backend.next_breath()
+            resumed = breath.resumed
+            if t0 is None:
+                began = breath.t_s - breath.h_s
+                t0 = began if resume is None else resume.session_origin(began)
+                resumed = resumed or resume is not None
+            if breath.t_s - t0 > t_end_s:
+                if progress:
+                    progress.update(t_end_s / 60.0, f"done, steps={optimizer.steps}")
+                break
+            t_rel = breath.t_s - t0
+            with guard.breath():
+                if resumed:
+                    optimizer.interrupted()
+                decision = optimizer.tell(setting, breath.h_s, breath.y)
+                state = optimizer.state()
+                record = {
+                    "breath": writer.count + 1,
+                    "t_s": t_rel,
+                    "t_backend_s": breath.t_s,
+                    "h_s": breath.h_s,
+                    "y": breath.y,
+                    "p_i": _compact(setting),
+                    "resumed": resumed,
+                    **state,
+                    "p_k": _compact(optimizer.recommendation),
+                    "evaluated": decision is not None,
+                    **empty_decision,
+                    **(decision or {}),
+                }
+                writer.append(record)
+                for observer in observers:
+                    observer.append(record)
             if progress:
-                progress.update(t_end_s / 60.0, f"done, steps={optimizer.steps}")
-            break
-        t_rel = breath.t_s - t0
-        if resumed:
-            optimizer.interrupted()
-        decision = optimizer.tell(setting, breath.h_s, breath.y)
-        state = optimizer.state()
-        record = {
-            "breath": writer.count + 1,
-            "t_s": t_rel,
-            "t_backend_s": breath.t_s,
-            "h_s": breath.h_s,
-            "y": breath.y,
-            "p_i": _compact(setting),
-            "resumed": resumed,
-            **state,
-            "p_k": _compact(optimizer.recommendation),
-            "evaluated": decision is not None,
-            **empty_decision,
-            **(decision or {}),
-        }
-        writer.append(record)
-        for observer in observers:
-            observer.append(record)
-        if progress:
-            best = " ".join(f"{v:.3f}" for v in optimizer.recommendation)
-            progress.update(t_rel / 60.0, f"p_k={best} steps={optimizer.steps}")
+                best = " ".join(f"{v:.3f}" for v in optimizer.recommendation)
+                progress.update(t_rel / 60.0, f"p_k={best} steps={optimizer.steps}")
     return OptimizationResult(
         start=start,
         final=optimizer.recommendation.copy(),

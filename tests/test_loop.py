@@ -1,4 +1,6 @@
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -66,3 +68,22 @@ def test_an_optimizer_may_not_overwrite_the_loops_fields(tmp_path):
     opt = Clashing(KollerSettings(), p_start=0.3)
     with records.RecordWriter(tmp_path / "b.jsonl") as writer, pytest.raises(RunError, match="'y'"):
         optimize(opt, backend, 60.0, writer)
+
+
+def test_ctrl_c_during_a_breath_waits_until_it_is_recorded(tmp_path):
+    class InterruptedWhileTelling(KollerOptimizer):
+        told = 0
+
+        def tell(self, setting, h_s, y):
+            self.told += 1
+            if self.told == 50:
+                os.kill(os.getpid(), signal.SIGINT)  # arrives in the middle of the breath
+            return super().tell(setting, h_s, y)
+
+    backend = create(BackendRequest(subject=0, seed=0))
+    opt = InterruptedWhileTelling(KollerSettings(), p_start=0.3)
+    with records.RecordWriter(tmp_path / "b.jsonl") as writer, pytest.raises(KeyboardInterrupt):
+        optimize(opt, backend, 3000.0, writer)
+    rows = list(records.read_records(tmp_path / "b.jsonl"))
+    assert len(rows) == opt.told == 50 == writer.count
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
