@@ -7,6 +7,7 @@ respond. Walking is on level ground with the speed regulated to 1.2 m/s by the p
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -15,6 +16,7 @@ import numpy as np
 from bilo.validation import check_int, check_range
 from sim import reference
 from sim.body import SIDES, build_model
+from sim.controller import PhaseThresholdController
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
@@ -108,8 +110,10 @@ class Walker:
         )
         self.assist = assist
         self._ankle_dofs = [self.model.joint(f"ankle_{s}").dofadr[0] for s in SIDES]
-        self._hs: dict[str, list[float]] = {s: [] for s in SIDES}
-        self._to: dict[str, list[float]] = {s: [] for s in SIDES}
+        # The device's controller sees the same force-plate events as the gait recorder; its
+        # valve commands reach the ankle `delay_s` later (the electromechanical delay).
+        self.controller = PhaseThresholdController(assist.p if assist else 1.0)
+        self._commands: deque[tuple[float, tuple[bool, bool]]] = deque()
         self._exo = [0.0, 0.0]
         self.fell = False
         self.diverged = False
@@ -186,10 +190,7 @@ class Walker:
             if self.fell:
                 return
             events = plates.update(d)
-            for event in events:
-                (self._hs if event.kind == "heel_strike" else self._to)[event.side].append(
-                    event.time
-                )
+            self.controller.events(events)
             self.gait.events(events)
             grf = plates.vertical(d)
             qpos = d.qpos.tolist()
@@ -227,18 +228,14 @@ class Walker:
             return
         dt = self.config.substeps * self.model.opt.timestep
         follow = min(1.0, dt / assist.lag_s) if assist.lag_s > 0 else 1.0
-        commanded_at = time - assist.delay_s
-        for i, side in enumerate(SIDES):
-            hs = [t for t in self._hs[side][-7:] if t <= commanded_at]
-            target = 0.0
-            toed_off = bool(hs) and any(hs[-1] < t <= commanded_at for t in self._to[side][-2:])
-            if len(hs) >= 2 and not toed_off:
-                # The device's own phase estimate: a 5-stride moving average of this leg's
-                # stride times from the force plates (the seed's controller).
-                recent = hs[-6:]
-                stride = (recent[-1] - recent[0]) / (len(recent) - 1)
-                s = (commanded_at - hs[-1]) / stride
-                if s >= assist.p:
-                    target = -assist.peak_nm
+        if assist.p != self.controller.p:  # a new onset applies from this control tick
+            self.controller.p = assist.p
+        self._commands.append((time, self.controller.valves(time)))
+        while len(self._commands) > 1 and self._commands[1][0] <= time - assist.delay_s:
+            self._commands.popleft()
+        sent_at, valves = self._commands[0]
+        delayed = valves if sent_at <= time - assist.delay_s else (False, False)
+        for i, on in enumerate(delayed):
+            target = -assist.peak_nm if on else 0.0
             self._exo[i] += follow * (target - self._exo[i])
             self.data.qfrc_applied[self._ankle_dofs[i]] = self._exo[i]

@@ -1,0 +1,95 @@
+"""The exoskeleton's phase-threshold controller (seed Sec. II), as it runs on the rig's board.
+
+Per leg, the phase is :math:`S = (t - t_{HS}) / \\bar T`, the time since that leg's last heel
+strike over the moving average :math:`\\bar T` of its last five stride times (a 5-tap FIR), all
+from the force plates' gait events. The valve is ON while :math:`p \\le S` and until that leg's
+toe off, OFF otherwise. Until a leg has a stride time (its first two heel strikes), its valve
+stays OFF; with fewer than five stride times, the average is over those there are.
+
+A pure state machine fed with gait events and time: no physics, no clock of its own. `p` may
+change at any time; the new value applies from the next call to `valves`.
+"""
+
+from collections import deque
+from collections.abc import Iterable
+from typing import Protocol
+
+from bilo.validation import check_range
+from sim.body import SIDES
+
+FIR_TAPS = 5
+
+
+class Event(Protocol):
+    """A gait event (e.g. `sim.forceplate.GaitEvent`): `kind` is ``"heel_strike"`` or
+    ``"toe_off"`` of leg `side` (``"r"``/``"l"``) at `time` (s)."""
+
+    @property
+    def time(self) -> float: ...
+
+    @property
+    def side(self) -> str: ...
+
+    @property
+    def kind(self) -> str: ...
+
+
+class _Leg:
+    def __init__(self) -> None:
+        self.strides: deque[float] = deque(maxlen=FIR_TAPS)
+        self.heel_strike: float | None = None
+        self.toed_off = True
+
+    def on(self, event: Event) -> None:
+        if event.kind == "heel_strike":
+            if self.heel_strike is not None:
+                self.strides.append(event.time - self.heel_strike)
+            self.heel_strike = event.time
+            self.toed_off = False
+        elif event.kind == "toe_off":
+            self.toed_off = True
+
+    def phase(self, time: float) -> float | None:
+        if self.heel_strike is None or not self.strides:
+            return None
+        return (time - self.heel_strike) / (sum(self.strides) / len(self.strides))
+
+
+class PhaseThresholdController:
+    """Valve commands of both legs from gait events, time and the onset `p`."""
+
+    def __init__(self, p: float) -> None:
+        self.p = p
+        self._legs = {side: _Leg() for side in SIDES}
+
+    @property
+    def p(self) -> float:
+        return self._p
+
+    @p.setter
+    def p(self, value: float) -> None:
+        self._p = check_range("p", value, 0.0, 1.0)
+
+    def events(self, events: Iterable[Event]) -> None:
+        """Take the force plates' new events, in time order."""
+        for event in events:
+            self._legs[event.side].on(event)
+
+    def phase(self, side: str, time: float) -> float | None:
+        """S of leg `side` at `time`, or None before its first stride time."""
+        return self._legs[side].phase(time)
+
+    def stride_estimate(self, side: str) -> float | None:
+        """The 5-stride moving average of the leg's stride time (s), or None."""
+        strides = self._legs[side].strides
+        return sum(strides) / len(strides) if strides else None
+
+    def valve(self, side: str, time: float) -> bool:
+        """Whether leg `side`'s valve is ON at `time`."""
+        leg = self._legs[side]
+        s = leg.phase(time)
+        return s is not None and not leg.toed_off and s >= self._p
+
+    def valves(self, time: float) -> tuple[bool, bool]:
+        """Both valves (right, left) at `time`."""
+        return self.valve("r", time), self.valve("l", time)

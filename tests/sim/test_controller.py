@@ -1,0 +1,57 @@
+import pytest
+
+from sim.controller import PhaseThresholdController
+from sim.forceplate import GaitEvent
+
+
+def hs(t, side="r"):
+    return GaitEvent(t, side, "heel_strike")
+
+
+def to(t, side="r"):
+    return GaitEvent(t, side, "toe_off")
+
+
+def test_off_until_the_first_stride_time_exists():
+    c = PhaseThresholdController(p=0.3)
+    c.events([hs(0.0)])
+    assert c.phase("r", 0.5) is None and not c.valve("r", 0.5)
+    c.events([to(0.6), hs(1.0)])
+    # One stride of 1.0 s: S = 0.3 at t = 1.3.
+    assert c.phase("r", 1.2) == pytest.approx(0.2)
+    assert not c.valve("r", 1.29) and c.valve("r", 1.3)
+
+
+def test_fir_averages_the_strides_there_are_then_the_last_five():
+    c = PhaseThresholdController(p=0.5)
+    times = [0.0, 1.0, 2.2, 3.2, 4.4, 5.4, 6.8]  # strides 1.0, 1.2, 1.0, 1.2, 1.0, 1.4
+    c.events([hs(times[0]), hs(times[1]), hs(times[2])])
+    assert c.stride_estimate("r") == pytest.approx(1.1)
+    c.events(hs(t) for t in times[3:])
+    assert c.stride_estimate("r") == pytest.approx((1.2 + 1.0 + 1.2 + 1.0 + 1.4) / 5)
+    s_at = 6.8 + 0.5 * c.stride_estimate("r")
+    assert not c.valve("r", s_at - 1e-6) and c.valve("r", s_at)
+
+
+def test_on_from_p_until_toe_off_then_off_until_the_next_heel_strike():
+    c = PhaseThresholdController(p=0.2)
+    c.events([hs(0.0), hs(1.0)])
+    assert [c.valve("r", t) for t in (1.19, 1.21, 1.5)] == [False, True, True]
+    c.events([to(1.62)])
+    assert not c.valve("r", 1.63) and not c.valve("r", 1.95)
+    c.events([hs(2.0)])
+    assert not c.valve("r", 2.19) and c.valve("r", 2.21)
+
+
+def test_legs_are_independent_and_p_changes_at_once():
+    c = PhaseThresholdController(p=0.6)
+    c.events([hs(0.0, "r"), hs(0.5, "l"), hs(1.0, "r"), hs(1.5, "l")])
+    assert c.valves(1.4) == (False, False)
+    c.p = 0.35
+    assert c.valves(1.4) == (True, False)  # S_r = 0.4, S_l undefined past none: 1.4 < 1.5
+    assert c.valves(1.9) == (True, True)
+
+
+def test_p_outside_0_1_is_refused():
+    with pytest.raises(ValueError, match=r"p must be in \[0, 1\]"):
+        PhaseThresholdController(p=1.2)
