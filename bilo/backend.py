@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.sensor import FloatArray
 
 
@@ -26,6 +27,13 @@ class Mode(enum.Enum):
 
 
 Setting = Mapping[str, float]
+
+
+def onset_of(setting: Setting, who: str) -> float:
+    """The onset of a one-parameter setting; `ConfigError` if it holds anything else."""
+    if set(setting) != {"onset"}:
+        raise ConfigError(f"{who} takes the parameter 'onset' only (got {sorted(setting)})")
+    return float(setting["onset"])
 
 
 @dataclass(frozen=True)

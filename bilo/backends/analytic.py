@@ -23,7 +23,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from bilo.backend import Backend, BackendRequest, Breath, GroundTruth, Mode, Setting, SubjectInfo
+from bilo.backend import (
+    Backend,
+    BackendRequest,
+    Breath,
+    GroundTruth,
+    Mode,
+    Setting,
+    SubjectInfo,
+    onset_of,
+)
 from bilo.breath import BreathSensor, BreathSettings
 from bilo.errors import ConfigError
 from bilo.sensor import FloatArray
@@ -166,13 +175,10 @@ class AnalyticBackend(Backend):
 
 
 def _onset(setting: Setting) -> float:
-    if set(setting) != {"onset"}:
-        raise ConfigError(
-            f"the analytic backend takes the parameter 'onset' only (got {sorted(setting)})"
-        )
+    onset = onset_of(setting, "the analytic backend")
     # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating point.
     lo, hi = MAPPED_RANGE
-    return check_range("onset", setting["onset"], lo - 1e-9, hi + 1e-9)
+    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
 
 
 #: Options of `bilo run --backend-opt` for this backend: the breath and noise model's fields.

@@ -25,7 +25,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bilo.backend import Backend, BackendRequest, Breath, Mode, Setting, SubjectInfo
+from bilo.backend import (
+    Backend,
+    BackendRequest,
+    Breath,
+    Mode,
+    Setting,
+    SubjectInfo,
+    onset_of,
+)
 from bilo.errors import ConfigError, RunError
 from bilo.hardware import protocol as proto
 from bilo.hardware.cart import BreathParser, Rejected
@@ -164,9 +172,7 @@ class HardwareBackend(Backend):
         return applied
 
     def apply(self, setting: Setting) -> Setting:
-        if set(setting) != {"onset"}:
-            raise ConfigError(f"the rig takes the parameter 'onset' only (got {sorted(setting)})")
-        self._p = clamp(float(setting["onset"]), self.settings.hard_limits)
+        self._p = clamp(onset_of(setting, "the rig"), self.settings.hard_limits)
         if self._fault is None:
             self._send(proto.SetOnset(self._p))
             if not self._await(proto.AckSet(self._p), self.settings.ack_timeout_s):
