@@ -14,6 +14,7 @@ import numpy as np
 
 from bilo import records, sscm
 from bilo.errors import ConfigError
+from bilo.optimizers.koller import window_estimate
 from bilo.sensor import FloatArray, propagate
 
 PASS_COLOUR = "tab:green"
@@ -91,9 +92,7 @@ def plot_run(folder: Path) -> list[Path]:
             label="instantaneous cost $x(p_i)$ (truth)",
         )
     for n, (start, stop, row) in enumerate(_windows(rows)):
-        window = rows[start:stop]
-        x_bar = row["lambda_0"] + row["lambda_1"] * _column(window, "p_i")
-        y_bar = propagate(x_bar, _column(window, "h_s"), tau, row["y_bar_1"])
+        y_bar = window_estimate(rows[start:stop], row, tau)
         top.plot(
             t_min[start:stop],
             y_bar,

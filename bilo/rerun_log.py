@@ -22,7 +22,7 @@ import numpy as np
 
 from bilo import sscm
 from bilo.errors import ConfigError
-from bilo.sensor import propagate
+from bilo.optimizers.koller import window_estimate
 
 TIMELINE = "session_time"
 _BATCH = 64
@@ -136,11 +136,7 @@ class RunRecorder:
         line = f"evaluation at p_k={_first(record['p_k']):.4f}: w_1={record['w_1']:.3f} {verdict}"
         if record.get("lambda_0") is not None:
             window = self._rows[-int(record["window_breaths"]) :]
-            p = np.array([_first(r["p_i"]) for r in window])
-            h = np.array([r["h_s"] for r in window])
-            y_bar = propagate(
-                record["lambda_0"] + record["lambda_1"] * p, h, self._tau, record["y_bar_1"]
-            )
+            y_bar = window_estimate(window, record, self._tau)
             for row, value in zip(window, y_bar, strict=True):
                 c.add("breaths/model_estimate", row["t_s"], float(value))
         if record.get("passed"):

@@ -15,7 +15,7 @@ Units: :math:`p` is a fraction of the stride and :math:`\lambda_1` is in W/kg pe
 """
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -25,7 +25,7 @@ from bilo.aic import aic, akaike_weights
 from bilo.errors import ConfigError
 from bilo.fit import Fit, fit_polynomial
 from bilo.optimizers.base import Optimizer, OptimizerRequest, StateValue, as_setting
-from bilo.sensor import FloatArray
+from bilo.sensor import FloatArray, propagate
 from bilo.validation import check_int, check_range
 
 # The board refuses SET outside this range (hardware-protocol.md); host bounds must lie inside.
@@ -221,6 +221,21 @@ class KollerOptimizer(Optimizer):
             "n_next": self.n_next,
             "i": self.i,
         }
+
+
+def window_estimate(
+    window: Sequence[Mapping[str, Any]], decision: Mapping[str, Any], tau_s: float
+) -> FloatArray:
+    """The linear model's breaths y_bar over an evaluation window, redrawn from the records.
+
+    `window` are the window's breath records (``p_i``, ``h_s``), `decision` the record of the
+    breath that closed it (``lambda_0``, ``lambda_1``, ``y_bar_1``).
+    """
+    p = np.array([r["p_i"] for r in window], dtype=float)
+    h = np.array([r["h_s"] for r in window], dtype=float)
+    x_bar = decision["lambda_0"] + decision["lambda_1"] * p
+    estimate: FloatArray = propagate(x_bar, h, tau_s, decision["y_bar_1"])
+    return estimate
 
 
 def create(request: OptimizerRequest) -> KollerOptimizer:
