@@ -11,15 +11,21 @@ SNR convention: SNR = (gross metabolic power of unpowered walking) / (noise SD).
 noise is roughly independent of the metabolic rate (physiology.md), so one SD per subject.
 """
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from bilo.backend import Breath
 from bilo.errors import ConfigError
 from bilo.sensor import step
 from bilo.validation import check_range
 
 NOISE_KINDS = ("gaussian", "student-t")
+#: The fields of `BreathSettings` a user may set as backend options (`--backend-opt`); tau and
+#: the noise SD belong to the subject.
+OPTIONS = ("noise", "noise_df", "outlier_rate", "outlier_sd_factor", "missing_rate", "interval_cv")
 
 
 @dataclass(frozen=True)
@@ -111,3 +117,35 @@ class BreathSensor:
         if s.outlier_rate and self._rng.random() < s.outlier_rate:
             error += float(self._rng.normal(0.0, s.outlier_sd_factor * s.noise_sd))
         return self.y + error
+
+    def breathe(self, advance: Callable[[float], tuple[float, float]]) -> Breath:
+        """The next breath the cart reports, the world moved on by `advance`.
+
+        `advance(h)` moves the world on by about `h` seconds and returns the time it really
+        moved (a physics world moves in whole control ticks) and the mean gross cost (W/kg)
+        over it. A missed breath's time is added to the next reported breath's interval, as a
+        cart's timestamps would show.
+        """
+        h_total = 0.0
+        while True:
+            h, x_mean = advance(self.next_interval())
+            h_total += h
+            y = self.measure(h, x_mean)
+            if y is not None:
+                return Breath(t_s=self.t_s, h_s=h_total, y=y)
+
+
+def split_options(
+    options: Mapping[str, Any], own: tuple[str, ...], backend: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A backend's options split into (breath model fields, the backend's own options).
+
+    Raises `ConfigError` naming any option that is neither.
+    """
+    unknown = sorted(set(options) - set(OPTIONS) - set(own))
+    if unknown:
+        known = sorted(OPTIONS + own)
+        raise ConfigError(f"unknown {backend} option(s) {unknown} (known: {known})")
+    breathing = {k: v for k, v in options.items() if k in OPTIONS}
+    rest = {k: v for k, v in options.items() if k in own}
+    return breathing, rest

@@ -23,22 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from bilo.backend import (
-    Backend,
-    BackendRequest,
-    Breath,
-    GroundTruth,
-    Mode,
-    Setting,
-    SubjectInfo,
-    onset_of,
-)
-from bilo.breath import BreathSensor, BreathSettings
-from bilo.errors import ConfigError
+from bilo.backend import BackendRequest, GroundTruth, SubjectInfo
+from bilo.backends.steady import MAPPED_RANGE, SteadyStateBackend
+from bilo.breath import BreathSettings, split_options
 from bilo.sensor import FloatArray
-from bilo.validation import check_int, check_range
+from bilo.validation import check_int
 
-MAPPED_RANGE = (0.13, 0.58)
 # Distinguishes this population's draws from any other use of the subject number.
 _POPULATION_KEY = 0x616E616C
 
@@ -118,13 +108,8 @@ class AnalyticSubject:
         )
 
 
-class AnalyticBackend(Backend):
-    """A hypothetical subject measured breath by breath.
-
-    The measurement state starts at the steady state of the first condition set (the subject has
-    been in it for a while), and the cost of each breath is that of the condition in effect when
-    the breath began.
-    """
+class AnalyticBackend(SteadyStateBackend):
+    """A hypothetical subject measured breath by breath (see `SteadyStateBackend`)."""
 
     def __init__(
         self,
@@ -132,65 +117,15 @@ class AnalyticBackend(Backend):
         rng: np.random.Generator,
         breathing: BreathSettings | None = None,
     ) -> None:
-        self._subject = subject
-        self._truth = subject.truth()
-        self._breathing = breathing or BreathSettings(
-            tau_s=subject.tau_s, noise_sd=subject.noise_sd
-        )
-        self._rng = rng
-        self._sensor: BreathSensor | None = None
-        self._gross = 0.0
-        self._info = SubjectInfo(subject.index, subject.mass_kg, subject.tau_s, self._truth)
-
-    @property
-    def subject(self) -> SubjectInfo:
-        return self._info
-
-    def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
-        p = None if setting is None else _onset(setting)
-        if mode is Mode.POWERED and p is None:
-            raise ConfigError("a powered condition needs a setting with 'onset'")
-        self._enter(mode, p)
-        return setting if mode is Mode.POWERED else None
-
-    def apply(self, setting: Setting) -> Setting:
-        self._enter(Mode.POWERED, _onset(setting))
-        return setting
-
-    def _enter(self, mode: Mode, p: float | None) -> None:
-        self._gross = self._truth.gross(mode, p)
-        if self._sensor is None:
-            self._sensor = BreathSensor(self._breathing, self._rng, y0=self._gross)
-
-    def next_breath(self) -> Breath:
-        if self._sensor is None:
-            raise ConfigError("set a mode before asking for breaths")
-        h_total = 0.0
-        while True:
-            h = self._sensor.next_interval()
-            h_total += h
-            y = self._sensor.measure(h, self._gross)
-            if y is not None:
-                return Breath(t_s=self._sensor.t_s, h_s=h_total, y=y)
-
-
-def _onset(setting: Setting) -> float:
-    onset = onset_of(setting, "the analytic backend")
-    # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating point.
-    lo, hi = MAPPED_RANGE
-    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
-
-
-#: Options of `bilo run --backend-opt` for this backend: the breath and noise model's fields.
-OPTIONS = ("noise", "noise_df", "outlier_rate", "outlier_sd_factor", "missing_rate", "interval_cv")
+        info = SubjectInfo(subject.index, subject.mass_kg, subject.tau_s, subject.truth())
+        breathing = breathing or BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd)
+        super().__init__(info, breathing, rng, "analytic")
 
 
 def create(request: BackendRequest) -> AnalyticBackend:
     """Entry point of group ``bilo.backends``; options are fields of `BreathSettings`."""
-    unknown = sorted(set(request.options) - set(OPTIONS))
-    if unknown:
-        raise ConfigError(f"unknown analytic option(s) {unknown} (known: {list(OPTIONS)})")
+    options, _ = split_options(request.options, (), "analytic")
     subject = AnalyticSubject.draw(request.subject)
-    breathing = BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd, **request.options)
+    breathing = BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd, **options)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
     return AnalyticBackend(subject, rng, breathing)
