@@ -59,13 +59,14 @@ def exact(backend: Backend) -> dict[str, Any]:
     x_bar = truth.net_cost(settings)
     lo, hi = sscm.MAPPED_RANGE
     grid = np.round(np.arange(lo, hi + FINE_STEP / 2, FINE_STEP), 6)
-    poly = sscm.fit_cubic(settings, x_bar)
+    poly = sscm.noise_free_cubic(truth)
     return {
         "subject": backend.subject.index,
         "settings": settings.tolist(),
         "x_bar": x_bar.tolist(),
         "poly": poly.tolist(),
         "p_optimum": truth.p_optimum,
+        "p_optimum_sscm": sscm.minimum(poly),
         "depth_fraction": sscm.depth_fraction(poly),
         "tau_s": None,
         "standing_w_per_kg": truth.standing_w_per_kg,

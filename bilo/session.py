@@ -22,12 +22,15 @@ from bilo.loop import Resume, optimize
 from bilo.optimizers.base import Optimizer, OptimizerRequest
 from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
+from bilo.sscm import minimum, noise_free_cubic
 from bilo.validation import check_int, check_range
 
 PARAMETERS = ("onset",)
 LITERATURE_TAU_S = 42.0
 _STREAM_START = 1
 _STREAM_BACKEND = 2
+#: The backend's streams on an SSCM day: another day, other breaths and noise than a session's.
+STREAM_SSCM = 4
 
 
 @dataclass(frozen=True)
@@ -90,13 +93,15 @@ def start_setting(spec: RunSpec) -> float:
     return float(rng.uniform(*safety_bounds(spec)))
 
 
-def make_backend(spec: RunSpec, record_dir: Path | None = None) -> Backend:
-    """The backend of a session (its random streams fixed by the seed and subject)."""
+def make_backend(
+    spec: RunSpec, record_dir: Path | None = None, stream: int = _STREAM_BACKEND
+) -> Backend:
+    """The backend of a session (its random streams fixed by the seed, subject and `stream`)."""
     factory = plugins.load(plugins.BACKENDS, spec.backend)
     backend: Backend = factory(
         BackendRequest(
             subject=spec.subject,
-            seed=(spec.seed, spec.subject, _STREAM_BACKEND),
+            seed=(spec.seed, spec.subject, stream),
             options=spec.backend_options,
             record_dir=record_dir,
         )
@@ -273,6 +278,8 @@ def _summary(spec: RunSpec, backend: Backend, optimizer: Optimizer, start: float
         "seed": spec.seed,
         "p_start": start,
         "p_optimum": None if truth is None else truth.p_optimum,
+        # What a noise-free SSCM day would call the optimum: the cubic through the true costs.
+        "p_optimum_sscm": None if truth is None else minimum(noise_free_cubic(truth)),
         "tau_s": None if settings is None else getattr(settings, "tau_s", None),
         "tau_true_s": backend.subject.tau_s,
         "reduction_optimal_pct": None if truth is None else truth.possible_reduction_pct(),

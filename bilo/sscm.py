@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
-from bilo.backend import Mode
+from bilo.backend import GroundTruth, Mode
 from bilo.errors import ConfigError
 from bilo.loop import Condition, ProtocolData
 from bilo.sensor import FloatArray, propagate
@@ -89,6 +89,11 @@ def fit_cubic(p: ArrayLike, x_bar: ArrayLike) -> FloatArray:
     """Least-squares cubic through the condition means; coefficients highest power first."""
     coefficients: FloatArray = np.polyfit(np.asarray(p, float), np.asarray(x_bar, float), 3)
     return coefficients
+
+
+def noise_free_cubic(truth: GroundTruth) -> FloatArray:
+    """The cubic an SSCM day without noise would fit: through the true costs at `SETTINGS`."""
+    return fit_cubic(SETTINGS, truth.net_cost(np.array(SETTINGS)))
 
 
 def minimum(poly: ArrayLike, low: float = MAPPED_RANGE[0], high: float = MAPPED_RANGE[1]) -> float:

@@ -126,11 +126,12 @@ def summarize(r: Result) -> str:
         f"after {r['steps']} steps ({r['breaths']} breaths)",
     ]
     if r["p_optimum"] is not None:
-        lines.append(
-            f"  true optimum {format_p(r['p_optimum'])}: error {r['p_error']:.3f}; "
-            f"metabolic reduction reached {r['reduction_final_pct']:.1f}% "
-            f"of {r['reduction_optimal_pct']:.1f}% possible"
-        )
+        lines += [
+            f"  true optimum {format_p(r['p_optimum'])} (SSCM cubic without noise "
+            f"{format_p(r['p_optimum_sscm'])}): error {r['p_error']:.3f}",
+            f"  metabolic reduction reached {r['reduction_final_pct']:.1f}% "
+            f"of {r['reduction_optimal_pct']:.1f}% possible",
+        ]
     rtf = r["realtime_factor"]
     speed = f" ({rtf:,.0f}x real time)" if rtf else ""
     lines.append(f"  records in {r['out_dir']}; took {r['wall_s']:.2f} s{speed}")

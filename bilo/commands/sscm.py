@@ -10,7 +10,7 @@ from bilo.commands.common import add_backend, add_out, add_rerun, format_p
 from bilo.mapping import exact, schedule_rng, sscm_day
 from bilo.progress import Progress
 from bilo.records import default_dir, prepare_dir
-from bilo.session import RunSpec, make_backend, run_label
+from bilo.session import STREAM_SSCM, RunSpec, make_backend, run_label
 from bilo.sscm import TAU_CONDITIONS
 
 
@@ -33,7 +33,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     spec = RunSpec(backend=args.backend, subject=args.subject, seed=args.seed, out_dir=args.out)
-    with make_backend(spec) as backend:
+    with make_backend(spec, stream=STREAM_SSCM) as backend:
         if args.exact:
             return {**exact(backend), "out_dir": None}
         out_dir = prepare_dir(args.out or default_dir(run_label(spec, "sscm")))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bilo.errors import ConfigError
-from sim.subjects import HEIGHT_M, MASS_KG, TAU_S, subject
+from sim.subjects import HEIGHT_M, MASS_KG, SNR, TAU_S, subject
 
 
 def test_subject_is_reproducible_and_distinct() -> None:
@@ -23,6 +23,9 @@ def test_population_has_the_seeds_spread() -> None:
     assert height.mean() == pytest.approx(HEIGHT_M[0], abs=0.006)
     assert height.std() == pytest.approx(HEIGHT_M[1], rel=0.08)
     assert tau.mean() == pytest.approx(TAU_S[0], abs=1.0)
+    snr = np.array([p.snr for p in people])
+    assert snr.mean() == pytest.approx(SNR[0], abs=0.03)
+    assert snr.min() >= SNR[0] - 2.5 * SNR[1] - 1e-9
     assert mass.min() >= MASS_KG[0] - 2.5 * MASS_KG[1] - 1e-9
 
 

@@ -1,0 +1,165 @@
+"""The `sim` backend: the MuJoCo walker in the loop, measured breath by breath.
+
+Each breath, the physics walks on for the breath's length (drawn by the breath sensor of
+`bilo.breath`, in whole control ticks) and the metabolic model's energy over it, divided by its
+length, is the breath's true mean cost; eq. 1 dynamics with the subject's tau and the noise at
+the subject's SNR make the measurement. Every onset the optimizer asks for goes to the device's
+controller at the next control tick. Standing is the metabolic model's standing cost with the
+physics at rest; walking (unpowered or powered) starts from the walker's start pose and goes on
+without a break from one walking condition to the next, as on a treadmill.
+
+The subject's ground truth (true optimum, reduction possible, the noise SD's reference cost) is
+its measured landscape (`sim.landscape`), shipped or cached.
+"""
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from bilo.backend import (
+    Backend,
+    BackendRequest,
+    Breath,
+    Mode,
+    Setting,
+    SubjectInfo,
+    onset_of,
+)
+from bilo.backends.steady import MAPPED_RANGE
+from bilo.breath import BreathSensor, BreathSettings, split_options
+from bilo.errors import ConfigError, RunError
+from bilo.validation import check_range
+from sim import landscape
+from sim.landscape import Landscape
+from sim.subjects import Subject
+from sim.subjects import subject as draw_subject
+from sim.walker import AnkleAssist, Walker, WalkerConfig
+
+LOG = logging.getLogger(__name__)
+
+
+class SimBackend(Backend):
+    """One simulated subject walking with the device; see the module docstring."""
+
+    def __init__(
+        self,
+        subject: Subject,
+        terrain: Landscape,
+        breathing: BreathSettings,
+        rng: np.random.Generator,
+        config: WalkerConfig | None = None,
+    ) -> None:
+        self._person = subject
+        self._landscape = terrain
+        self._truth = terrain.truth()
+        self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
+        self._breathing = breathing
+        self._rng = rng
+        self._config = config or WalkerConfig()
+        self._sensor: BreathSensor | None = None
+        self._walker: Walker | None = None
+        self._p: float | None = None
+
+    @property
+    def subject(self) -> SubjectInfo:
+        return self._info
+
+    @property
+    def walker(self) -> Walker | None:
+        """The walker while the subject walks; None while it stands."""
+        return self._walker
+
+    def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
+        p = None if setting is None else _onset(setting)
+        if mode is Mode.POWERED and p is None:
+            raise ConfigError("a powered condition needs a setting with 'onset'")
+        if self._sensor is None:
+            self._sensor = BreathSensor(self._breathing, self._rng, y0=self._truth.gross(mode, p))
+        if mode is Mode.STANDING:
+            self._walker = None
+            self._p = None
+            return None
+        walker = self._walking()
+        if mode is Mode.UNPOWERED:
+            walker.assist = None
+            self._p = None
+            return None
+        assert p is not None
+        self._power(walker, p)
+        return setting
+
+    def apply(self, setting: Setting) -> Setting:
+        p = _onset(setting)
+        if self._sensor is None:
+            return self.set_mode(Mode.POWERED, setting) or setting
+        self._power(self._walking(), p)
+        return setting
+
+    def next_breath(self) -> Breath:
+        if self._sensor is None:
+            raise ConfigError("set a mode before asking for breaths")
+        return self._sensor.breathe(self._advance)
+
+    def close(self) -> None:
+        self._walker = None
+
+    def _walking(self) -> Walker:
+        if self._walker is None:
+            self._walker = Walker(self._person, self._config)
+        return self._walker
+
+    def _power(self, walker: Walker, p: float) -> None:
+        self._p = p
+        walker.assist = AnkleAssist(p, self._landscape.assist_peak_nm)
+
+    def _advance(self, h: float) -> tuple[float, float]:
+        """Walk (or stand) about `h` seconds: (seconds elapsed, mean gross cost W/kg)."""
+        walker = self._walker
+        if walker is None:
+            return h, self._truth.standing_w_per_kg
+        dt = walker.config.substeps * walker.model.opt.timestep
+        ticks = max(1, round(h / dt))
+        energy = walker.metabolics.energy_j
+        start = walker.time
+        walker.step(ticks)
+        if walker.fell:
+            setting = "unpowered" if self._p is None else f"p = {self._p:.3f}"
+            raise RunError(
+                f"subject {self._person.number} fell after {walker.time:.1f} s of walking "
+                f"({setting})"
+            )
+        elapsed = walker.time - start
+        return elapsed, (walker.metabolics.energy_j - energy) / elapsed / self._info.mass_kg
+
+
+def _onset(setting: Setting) -> float:
+    onset = onset_of(setting, "the sim backend")
+    lo, hi = MAPPED_RANGE
+    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
+
+
+def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) -> BreathSettings:
+    """The subject's breath model: its tau, noise SD from its SNR, plus the user's options."""
+    gross = terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg
+    return BreathSettings(tau_s=subject.tau_s, noise_sd=gross / subject.snr, **options)
+
+
+def landscape_of(subject: Subject) -> Landscape:
+    """The subject's landscape, saying so on stderr when it must be computed first."""
+    if landscape.find(subject.number) is None:
+        LOG.warning(
+            "subject %d: computing its landscape once (about half a minute), cached under %s",
+            subject.number,
+            landscape.default_cache_dir(),
+        )
+    return landscape.load(subject)
+
+
+def create(request: BackendRequest) -> SimBackend:
+    """Entry point of group ``bilo.backends``; options are fields of `BreathSettings`."""
+    options, _ = split_options(request.options, (), "sim")
+    subject = draw_subject(request.subject)
+    terrain = landscape_of(subject)
+    rng = np.random.default_rng(np.random.SeedSequence(request.seed))
+    return SimBackend(subject, terrain, breathing_of(subject, terrain, options), rng)
