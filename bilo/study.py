@@ -1,8 +1,12 @@
 """Studies: many seeded sessions (subjects x optimizers) in parallel, summarised like Table II.
 
-Every run of a study is exactly the `bilo run` of the same subject and seed, and its records are
-kept under the study's folder, so any study row can be inspected or re-run alone. Runs are
-independent, so they spread over local processes; the order of results never depends on which
+As in the seed's validation study, each subject first has an SSCM day (unless ``sscm`` is off):
+the protocol breath by breath, whose fitted tau the subject's optimizations then use, and whose
+cubic optimum is the lab's ground truth beside the simulation's true optimum. Every run of a
+study is exactly the `bilo run` of the same subject and seed (with ``--tau`` set to the SSCM
+day's), every SSCM day the `bilo sscm` of the same subject and seed, and their records are kept
+under the study's folder, so any row can be inspected or re-run alone. Runs are independent, so
+they spread over local processes or a Ray cluster; the order of results never depends on which
 worker finished first.
 """
 
@@ -18,9 +22,10 @@ import numpy as np
 
 from bilo import plugins, records
 from bilo.errors import ConfigError
+from bilo.mapping import schedule_rng, sscm_day
 from bilo.optimizers.base import OptimizerRequest
 from bilo.progress import Progress
-from bilo.session import LITERATURE_TAU_S, PARAMETERS, RunSpec, run
+from bilo.session import LITERATURE_TAU_S, PARAMETERS, STREAM_SSCM, RunSpec, make_backend, run
 from bilo.validation import check_int, check_range
 
 EXECUTORS = ("local", "ray")
@@ -41,6 +46,7 @@ class StudySpec:
         executor: how runs are spread: ``local`` processes.
         optimizer_options: overrides of the optimizers' settings, the same for every run.
         backend_options: the backend's options, the same for every run.
+        sscm: an SSCM day per subject first, its fitted tau used by the optimizers.
     """
 
     backend: str = "analytic"
@@ -53,6 +59,7 @@ class StudySpec:
     executor: str = "local"
     optimizer_options: Mapping[str, Any] = field(default_factory=dict)
     backend_options: Mapping[str, Any] = field(default_factory=dict)
+    sscm: bool = True
 
     def __post_init__(self) -> None:
         check_int("subjects", self.subjects, 1, 100_000)
@@ -68,22 +75,45 @@ class StudySpec:
             )
 
 
+Task = Callable[[RunSpec], dict[str, Any]]
+# At SNR 4 an SSCM day's tau fit is sometimes absurd (a few seconds, or minutes). Eq. 1 needs tau
+# longer than a breath, and no lab would drive an optimizer with such a tau: the one used is the
+# fit clipped to what walking adults show (the seed's 47.8 +- 12.4 s, about +-2.5 SD, rounded
+# out), and both are recorded.
+PLAUSIBLE_TAU_S = (20.0, 120.0)
+
+
 def _run_quietly(spec: RunSpec) -> dict[str, Any]:
     return run(spec, progress=None)
 
 
+def _sscm_quietly(spec: RunSpec) -> dict[str, Any]:
+    """One subject's SSCM day (exactly `bilo sscm --subject N --seed S --out DIR`)."""
+    assert spec.out_dir is not None
+    out_dir = records.prepare_dir(spec.out_dir)
+    with make_backend(spec, stream=STREAM_SSCM) as backend:
+        day = sscm_day(backend, schedule_rng(spec.seed, spec.subject), out_dir)
+    return {
+        "subject": spec.subject,
+        "tau_s": day["tau_s"],
+        "p_optimum": day["p_optimum"],
+        "depth_fraction": day["depth_fraction"],
+        "out_dir": str(out_dir),
+    }
+
+
 def _map(
-    specs: Sequence[RunSpec], workers: int, on_done: Callable[[int], None]
+    task: Task, specs: Sequence[RunSpec], workers: int, on_done: Callable[[int], None]
 ) -> list[dict[str, Any]]:
-    """Run every spec, in local worker processes when there is more than one worker."""
+    """Run `task` on every spec, in local worker processes when there is more than one worker."""
     results: list[dict[str, Any] | None] = [None] * len(specs)
     if workers == 1:
         for index, spec in enumerate(specs):
-            results[index] = _run_quietly(spec)
+            results[index] = task(spec)
             on_done(index + 1)
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_run_quietly, spec): k for k, spec in enumerate(specs)}
+            futures = {pool.submit(task, spec): k for k, spec in enumerate(specs)}
             for done, future in enumerate(as_completed(futures), start=1):
                 results[futures[future]] = future.result()
                 on_done(done)
@@ -91,7 +121,7 @@ def _map(
 
 
 def _map_ray(
-    specs: Sequence[RunSpec], workers: int | None, on_done: Callable[[int], None]
+    task: Task, specs: Sequence[RunSpec], workers: int | None, on_done: Callable[[int], None]
 ) -> list[dict[str, Any]]:
     """Run every spec as a Ray task: on the cluster at ``RAY_ADDRESS``, else on a local one.
 
@@ -113,8 +143,8 @@ def _map_ray(
         )
     results: list[dict[str, Any] | None] = [None] * len(specs)
     try:
-        task = ray.remote(_run_quietly)
-        pending = {task.remote(spec): k for k, spec in enumerate(specs)}
+        remote = ray.remote(task)
+        pending = {remote.remote(spec): k for k, spec in enumerate(specs)}
         done = 0
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -147,10 +177,14 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         "p_error_mean": mean("p_error"),
         "p_error_sd": sd("p_error"),
         "p_error_median": float(np.median(errors)) if errors.size else None,
+        "p_error_sscm_mean": mean("p_error_sscm"),
+        "p_error_sscm_sd": sd("p_error_sscm"),
         "reduction_optimal_mean": mean("reduction_optimal_pct"),
         "reduction_final_mean": mean("reduction_final_pct"),
         "tau_mean": mean("tau_s"),
         "tau_sd": sd("tau_s"),
+        "tau_true_mean": mean("tau_true_s"),
+        "tau_true_sd": sd("tau_true_s"),
     }
 
 
@@ -161,6 +195,32 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         or records.default_dir(f"study-{spec.backend}-n{spec.subjects}-seed{spec.seed}")
     )
     workers = spec.workers or os.cpu_count() or 1
+
+    def spread(task: Task, specs: list[RunSpec], label: str) -> list[dict[str, Any]]:
+        if progress:
+            progress.start(label, len(specs), "runs")
+
+        def report(n: int) -> None:
+            if progress:
+                progress.update(n)
+
+        if spec.executor == "ray":
+            return _map_ray(task, specs, spec.workers, report)
+        return _map(task, specs, min(workers, len(specs)), report)
+
+    days: list[dict[str, Any] | None] = [None] * spec.subjects
+    if spec.sscm:
+        day_specs = [
+            RunSpec(
+                backend=spec.backend,
+                subject=subject,
+                seed=spec.seed,
+                out_dir=out_dir / "sscm" / f"subject-{subject:04d}",
+                backend_options=spec.backend_options,
+            )
+            for subject in range(spec.subjects)
+        ]
+        days = list(spread(_sscm_quietly, day_specs, "study SSCM days"))
     results: dict[str, Any] = {}
     per_run: list[dict[str, Any]] = []
     for name in spec.optimizers:
@@ -171,24 +231,20 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
                 optimizer=name,
                 minutes=spec.minutes,
                 seed=spec.seed,
+                tau_s=None if day is None else float(np.clip(day["tau_s"], *PLAUSIBLE_TAU_S)),
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
                 optimizer_options=spec.optimizer_options,
                 backend_options=spec.backend_options,
             )
-            for subject in range(spec.subjects)
+            for subject, day in enumerate(days)
         ]
-        if progress:
-            progress.start(f"study {name}", len(specs), "runs")
         wall0 = time.perf_counter()
-
-        def report(n: int) -> None:
-            if progress:
-                progress.update(n)
-
-        if spec.executor == "ray":
-            runs = _map_ray(specs, spec.workers, report)
-        else:
-            runs = _map(specs, min(workers, len(specs)), report)
+        runs = spread(_run_quietly, specs, f"study {name}")
+        for row, day in zip(runs, days, strict=True):
+            if day is not None:
+                row["tau_sscm_s"] = day["tau_s"]
+                row["p_optimum_sscm_day"] = day["p_optimum"]
+                row["p_error_sscm"] = abs(row["p_final"] - day["p_optimum"])
         results[name] = {**aggregate(runs), "wall_s": time.perf_counter() - wall0}
         per_run.extend(runs)
     study = {
@@ -199,6 +255,8 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         "optimizers": list(spec.optimizers),
         "optimizer_options": dict(spec.optimizer_options),
         "backend_options": dict(spec.backend_options),
+        "sscm": spec.sscm,
+        "sscm_days": [d for d in days if d is not None],
         "workers": workers,
         "results": results,
         "per_run": per_run,

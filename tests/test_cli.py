@@ -29,6 +29,7 @@ RUN_KEYS = {
     "out_dir",
 }
 TIMING = {"wall_s", "realtime_factor", "out_dir"}
+SSCM_DAY_KEYS = {"tau_sscm_s", "p_optimum_sscm_day", "p_error_sscm"}
 
 
 def _json(capsys, argv):
@@ -249,13 +250,21 @@ def test_study_is_the_same_whatever_the_workers(tmp_path, capsys):
             "4",
             "--minutes",
             "20",
+            "--tau",
+            repr(one["per_run"][4]["tau_s"]),
             "--json",
             "--quiet",
             "--out",
             str(tmp_path / "single"),
         ],
     )
-    assert strip([single]) == strip([one["per_run"][4]])
+    # A study row is that run with the SSCM day's tau, plus the SSCM day's figures.
+    row = {k: v for k, v in one["per_run"][4].items() if k not in SSCM_DAY_KEYS}
+    assert strip([single]) == strip([row])
+    day = one["sscm_days"][4]
+    assert one["per_run"][4]["p_error_sscm"] == pytest.approx(
+        abs(single["p_final"] - day["p_optimum"])
+    )
     assert (tmp_path / "one" / "study.json").exists()
 
 

@@ -9,7 +9,13 @@ from bilo.study import StudySpec, run_study
 def test_two_hundred_subjects_fifty_minutes(tmp_path):
     study = run_study(
         StudySpec(
-            backend="analytic", subjects=200, minutes=50.0, seed=0, out_dir=tmp_path / "study"
+            backend="analytic",
+            subjects=200,
+            minutes=50.0,
+            seed=0,
+            out_dir=tmp_path / "study",
+            # The optimizer's own regression: with the subjects' true tau, not an SSCM day's fit.
+            sscm=False,
         )
     )
     r = study["results"]["koller"]

@@ -12,7 +12,7 @@ from bilo.commands.common import (
     parse_options,
 )
 from bilo.progress import Progress
-from bilo.study import EXECUTORS, StudySpec, run_study
+from bilo.study import EXECUTORS, PLAUSIBLE_TAU_S, StudySpec, run_study
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +27,12 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
         choices=EXECUTORS,
         default="local",
         help="local processes, or ray (the cluster at RAY_ADDRESS, else a local one)",
+    )
+    parser.add_argument(
+        "--no-sscm",
+        action="store_true",
+        help="skip the SSCM day per subject (the optimizers then use the subject's known tau, "
+        "else 42 s)",
     )
     add_optimizer_options(parser)
     add_backend_options(parser)
@@ -45,6 +51,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         executor=args.executor,
         optimizer_options=parse_options(args.opt),
         backend_options=parse_options(args.backend_opt, "--backend-opt"),
+        sscm=not args.no_sscm,
     )
     return run_study(spec, progress)
 
@@ -54,24 +61,34 @@ def _cell(value: float | None, fmt: str) -> str:
 
 
 def summarize(study: Result) -> str:
+    days = " with an SSCM day per subject" if study["sscm"] else ""
     header = (
-        f"{'optimizer':<10} {'|p error| mean +- sd':>21} {'median':>7} "
-        f"{'reduction reached/possible %':>29} {'tau s mean +- sd':>17} {'wall s':>7}"
+        f"{'optimizer':<10} {'|p - true opt| mean +- sd':>25} {'median':>7} "
+        f"{'|p - SSCM opt|':>15} {'reduction reached/possible %':>29} "
+        f"{'tau s mean +- sd':>17} {'wall s':>7}"
     )
     lines = [
         f"study: {study['subjects']} subjects on {study['backend']}, {study['minutes']:g} min, "
-        f"seed {study['seed']}",
+        f"seed {study['seed']}{days}",
         header,
     ]
     for name, r in study["results"].items():
         lines.append(
             f"{name:<10} "
-            f"{_cell(r['p_error_mean'], '.3f'):>12} +- {_cell(r['p_error_sd'], '.3f'):<5} "
+            f"{_cell(r['p_error_mean'], '.3f'):>16} +- {_cell(r['p_error_sd'], '.3f'):<5} "
             f"{_cell(r['p_error_median'], '.3f'):>7} "
+            f"{_cell(r['p_error_sscm_mean'], '.3f'):>8} +- {_cell(r['p_error_sscm_sd'], '.3f'):<5}"
             f"{_cell(r['reduction_final_mean'], '.1f'):>18} / "
             f"{_cell(r['reduction_optimal_mean'], '.1f'):<8} "
             f"{_cell(r['tau_mean'], '.1f'):>9} +- {_cell(r['tau_sd'], '.1f'):<4} "
             f"{r['wall_s']:>7.1f}"
+        )
+    first = next(iter(study["results"].values()))
+    if study["sscm"] and first["tau_true_mean"] is not None:
+        lines.append(
+            f"tau: fitted on the SSCM days, clipped to {PLAUSIBLE_TAU_S[0]:g}-"
+            f"{PLAUSIBLE_TAU_S[1]:g} s (above); the subjects' true tau "
+            f"{first['tau_true_mean']:.1f} +- {_cell(first['tau_true_sd'], '.1f')} s"
         )
     lines.append(f"records in {study['out_dir']}")
     return "\n".join(lines)

@@ -1,0 +1,19 @@
+"""Fixtures of the simulation tests."""
+
+import pytest
+
+from sim import landscape
+from sim.landscape import Landscape, LandscapeConfig
+from sim.subjects import subject
+
+
+@pytest.fixture(scope="session")
+def tiny_config() -> LandscapeConfig:
+    """Five onsets, short walks: a landscape of the real walker in about a second of wall time."""
+    return LandscapeConfig(grid_step=0.1125, warmup_s=8.0, settle_s=4.0, measure_s=12.0, chunks=2)
+
+
+@pytest.fixture(scope="session")
+def terrain(tiny_config, tmp_path_factory) -> Landscape:
+    """Subject 0's landscape under `tiny_config`, measured once per test session."""
+    return landscape.load(subject(0), tiny_config, tmp_path_factory.mktemp("cache"))

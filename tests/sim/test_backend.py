@@ -1,0 +1,106 @@
+"""The sim and surrogate backends: physics breath by breath, and the same subject without it."""
+
+import numpy as np
+import pytest
+
+from bilo.backend import BackendRequest, Mode
+from bilo.breath import BreathSettings
+from bilo.errors import ConfigError
+from sim import surrogate
+from sim.backend import SimBackend, breathing_of
+from sim.subjects import subject
+
+
+def _noise_free(terrain, seed=0):
+    person = subject(0)
+    breathing = BreathSettings(tau_s=person.tau_s, noise_sd=0.0)
+    return SimBackend(person, terrain, breathing, np.random.default_rng(seed))
+
+
+def _recovered_cost(breaths, tau, y0):
+    """Invert eq. 1: the mean cost of each breath from consecutive noise-free measurements."""
+    y = np.array([y0] + [b.y for b in breaths])
+    h = np.array([b.h_s for b in breaths])
+    return (y[1:] - (1 - h / tau) * y[:-1]) * tau / h
+
+
+def test_standing_then_walking_breath_by_breath(terrain):
+    backend = _noise_free(terrain)
+    tau = backend.subject.tau_s
+    backend.set_mode(Mode.STANDING)
+    standing = [backend.next_breath() for _ in range(5)]
+    assert backend.walker is None
+    np.testing.assert_allclose(_recovered_cost(standing, tau, 1.4), 1.4, rtol=1e-9)
+    backend.set_mode(Mode.UNPOWERED)
+    walking = [backend.next_breath() for _ in range(15)]
+    walker = backend.walker
+    assert walker is not None and not walker.fell
+    # Breaths last whole control ticks, and the physics walked exactly as long as they lasted.
+    assert sum(b.h_s for b in walking) == pytest.approx(walker.time, abs=1e-9)
+    assert walking[-1].t_s == pytest.approx(sum(b.h_s for b in standing + walking))
+    x = _recovered_cost(walking, tau, standing[-1].y)
+    # Gross cost of walking: standing plus several W/kg of the walker's own joint work.
+    assert np.all((x > 1.4 + 2.0) & (x < 25.0))
+
+
+def test_the_device_follows_every_setting(terrain):
+    backend = _noise_free(terrain)
+    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    walker = backend.walker
+    assert walker is not None and walker.assist is not None
+    assert walker.assist.p == 0.3
+    assert walker.assist.peak_nm == pytest.approx(terrain.assist_peak_nm)
+    backend.next_breath()
+    assert walker.controller.p == 0.3
+    backend.apply({"onset": 0.45})
+    backend.next_breath()
+    assert walker.controller.p == 0.45
+    backend.set_mode(Mode.UNPOWERED)
+    assert walker.assist is None
+
+
+def test_same_seed_same_breaths(terrain):
+    def breaths(seed):
+        person = subject(0)
+        backend = SimBackend(
+            person, terrain, breathing_of(person, terrain, {}), np.random.default_rng(seed)
+        )
+        backend.set_mode(Mode.POWERED, {"onset": 0.25})
+        return [backend.next_breath() for _ in range(8)]
+
+    assert breaths(3) == breaths(3)
+    assert breaths(3) != breaths(4)
+
+
+def test_noise_follows_the_subjects_snr(terrain):
+    person = subject(0)
+    breathing = breathing_of(person, terrain, {"noise": "student-t"})
+    gross = terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg
+    assert gross / breathing.noise_sd == pytest.approx(person.snr)
+    assert breathing.tau_s == person.tau_s and breathing.noise == "student-t"
+
+
+def test_bad_settings_and_options_are_config_errors(terrain):
+    backend = _noise_free(terrain)
+    with pytest.raises(ConfigError, match="onset"):
+        backend.set_mode(Mode.POWERED, {"onset": 0.7})
+    with pytest.raises(ConfigError, match="onset"):
+        backend.set_mode(Mode.POWERED, {"end": 0.3})
+    with pytest.raises(ConfigError, match="set a mode"):
+        backend.next_breath()
+    with pytest.raises(ConfigError, match="unknown surrogate option"):
+        surrogate.create(BackendRequest(subject=0, options={"speed": 2}))
+
+
+def test_surrogate_is_the_same_subject_without_physics(terrain, monkeypatch):
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
+    backend = surrogate.create(BackendRequest(subject=0, seed=1))
+    truth = backend.subject.truth
+    assert truth is not None and truth.p_optimum == terrain.truth().p_optimum
+    assert backend.subject.tau_s == subject(0).tau_s
+    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    y = np.array([backend.next_breath().y for _ in range(3000)])
+    expected = truth.gross(Mode.POWERED, 0.3)
+    noise_sd = (terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg) / subject(0).snr
+    assert y[200:].mean() == pytest.approx(expected, abs=4 * noise_sd / np.sqrt(y.size - 200))
+    assert y.std() == pytest.approx(noise_sd, rel=0.05)

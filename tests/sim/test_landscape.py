@@ -1,0 +1,82 @@
+"""Landscapes: the grid, the smoothing, the cache, and a short measured one."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bilo.errors import ConfigError
+from sim import landscape
+from sim.landscape import Landscape, LandscapeConfig, SmoothCost
+from sim.subjects import subject
+
+SHIPPED_SUBJECTS = range(16)
+
+
+def test_grid_covers_the_mapped_range(tiny_config):
+    grid = LandscapeConfig().grid()
+    assert grid[0] == 0.13 and grid[-1] == 0.58
+    assert grid.size == 19
+    np.testing.assert_allclose(np.diff(grid), 0.025, atol=1e-9)
+    assert tiny_config.grid().tolist() == [0.13, 0.2425, 0.355, 0.4675, 0.58]
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("grid_step", 0.001), ("settle_s", -1.0), ("chunks", 1), ("assist_fraction", 0.0)],
+)
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ConfigError, match=field):
+        LandscapeConfig(**{field: value})
+
+
+def test_smooth_cost_follows_a_smooth_curve_and_finds_its_minimum():
+    p = LandscapeConfig().grid()
+    true = 3.0 + 8.0 * (p - 0.31) ** 2
+    exact = SmoothCost(tuple(p), tuple(true))
+    assert exact.minimiser() == pytest.approx(0.31, abs=0.0015)
+    noise = np.random.default_rng(0).normal(0.0, 0.005, p.size)
+    cost = SmoothCost(tuple(p), tuple(true + noise))
+    # Within the noise, the curve is 8 (p - 0.31)^2: 0.005 W/kg moves its minimum by ~0.025.
+    assert cost.minimiser() == pytest.approx(0.31, abs=0.03)
+    assert cost.interior_minima() == 1
+    fine = np.linspace(0.13, 0.58, 200)
+    np.testing.assert_allclose(cost(fine), 3.0 + 8.0 * (fine - 0.31) ** 2, atol=0.01)
+
+
+def test_code_key_depends_on_the_config(tiny_config):
+    assert landscape.code_key(tiny_config) == landscape.code_key(tiny_config)
+    assert landscape.code_key(tiny_config) != landscape.code_key(LandscapeConfig())
+
+
+def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path):
+    person = subject(0)
+    assert landscape.find(0, tiny_config, tmp_path) is None
+    first = landscape.load(person, tiny_config, tmp_path)
+    path = landscape.cached_path(0, landscape.code_key(tiny_config), tmp_path)
+    assert path.exists()
+    assert Landscape.from_json(json.loads(path.read_text())) == first
+    assert landscape.load(person, tiny_config, tmp_path) == first
+    assert first.p == tuple(tiny_config.grid())
+    # The walker's own cost: a person walking costs several W/kg above standing, at any onset.
+    assert all(2.0 < x < 15.0 for x in first.net_w_per_kg)
+    assert 2.0 < first.unpowered_net_w_per_kg < 15.0
+    assert first.standing_w_per_kg == pytest.approx(1.4)
+    assert 1.0 < first.peak_ankle_moment_nm_per_kg < 2.2
+    assert first.assist_peak_nm == pytest.approx(
+        tiny_config.assist_fraction * first.peak_ankle_moment_nm_per_kg * person.body.mass_kg
+    )
+    truth = first.truth()
+    assert 0.13 <= truth.p_optimum <= 0.58
+    best = float(truth.net_cost(np.array([truth.p_optimum]))[0])
+    assert best <= float(truth.net_cost(np.array(first.p)).min()) + 1e-9
+
+
+def test_shipped_landscapes_are_current():
+    """The package's landscapes were computed by the present physics (else CI recomputes them)."""
+    key = landscape.code_key(LandscapeConfig())
+    stale = [n for n in SHIPPED_SUBJECTS if landscape.shipped(n, key) is None]
+    assert not stale, (
+        f"shipped landscapes of subjects {stale} are missing or stale: "
+        "run python experiments/landscapes/ship.py"
+    )
