@@ -34,6 +34,8 @@ def main() -> None:
             minutes=args.minutes,
             seed=args.seed,
             out_dir=out,
+            # The optimizer's regression figure, with each subject's true tau (no SSCM day).
+            sscm=False,
         )
     )
     runs = study["per_run"]
@@ -42,6 +44,7 @@ def main() -> None:
     steps = np.array([r["steps"] for r in runs])
     extra = {
         "p_error_mean": float(error.mean()),
+        "p_error_p95": float(np.percentile(error, 95)),
         "start_error_mean": float(start_error.mean()),
         "improved_fraction": float(np.mean(error < start_error)),
         "steps_mean": float(steps.mean()),

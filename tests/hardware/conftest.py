@@ -100,14 +100,17 @@ class RigHost:
         self.sock.close()
 
 
-def analytic(subject: int = 0, seed: int = 0) -> Backend:
-    """The analytic subject of `bilo run --backend analytic --subject N --seed S`."""
-    return make_backend(RunSpec(backend="analytic", subject=subject, seed=seed))
+def simulated(backend: str, subject: int = 0, seed: int = 0) -> Backend:
+    """The subject of `bilo run --backend B --subject N --seed S`."""
+    return make_backend(RunSpec(backend=backend, subject=subject, seed=seed))
 
 
 @pytest.fixture
 def rig() -> Iterator[Callable[..., tuple[RigEmulator, RecordingBackend]]]:
-    """Start an emulator: ``rig(subject=, seed=, faults=, fault_seed=, **settings)``."""
+    """Start an emulator: ``rig(subject=, seed=, faults=, fault_seed=, backend=, **settings)``.
+
+    The subject behind it is analytic (fast, any subject number) unless `backend` names another.
+    """
     started: list[RigEmulator] = []
 
     def start(
@@ -115,17 +118,18 @@ def rig() -> Iterator[Callable[..., tuple[RigEmulator, RecordingBackend]]]:
         seed: int = 0,
         faults: FaultPlan | None = None,
         fault_seed: int = 0,
+        backend: str = "analytic",
         **settings: object,
     ) -> tuple[RigEmulator, RecordingBackend]:
-        backend = RecordingBackend(analytic(subject, seed))
+        recording = RecordingBackend(simulated(backend, subject, seed))
         emu = RigEmulator(
-            backend,
+            recording,
             faults=faults,
             rng=np.random.default_rng(fault_seed),
             settings=EmulatorSettings(**settings),
         )
         started.append(emu.start())
-        return emu, backend
+        return emu, recording
 
     yield start
     for emu in started:

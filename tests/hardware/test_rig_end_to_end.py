@@ -34,8 +34,8 @@ FAST = {
 }
 
 
-def _spec(emu, subject, seed, minutes, out, **rig):
-    direct = RunSpec(backend="analytic", subject=subject, seed=seed, minutes=minutes)
+def _spec(emu, subject, seed, minutes, out, backend="analytic", **rig):
+    direct = RunSpec(backend=backend, subject=subject, seed=seed, minutes=minutes)
     return RunSpec(
         backend="hardware",
         subject=subject,
@@ -77,10 +77,11 @@ def _fault_commands_unpowered(out: Path) -> list[str]:
 
 
 def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp_path):
-    emu, _ = rig(subject=2, seed=5, speed=100_000, gait_events=False)
-    hw = run(_spec(emu, 2, 5, 50.0, tmp_path / "hw"))
+    """A simulated person (the surrogate of sim's subject 2) behind the emulated rig."""
+    emu, _ = rig(subject=2, seed=5, speed=100_000, gait_events=False, backend="surrogate")
+    hw = run(_spec(emu, 2, 5, 50.0, tmp_path / "hw", backend="surrogate"))
     direct = run(
-        RunSpec(backend="analytic", subject=2, seed=5, minutes=50.0, out_dir=tmp_path / "direct")
+        RunSpec(backend="surrogate", subject=2, seed=5, minutes=50.0, out_dir=tmp_path / "direct")
     )
     rows_hw = _check_records(tmp_path / "hw", emu)
     rows_direct = list(records.read_records(tmp_path / "direct" / records.BREATHS))
@@ -94,7 +95,9 @@ def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp
     )
     assert [r["evaluated"] for r in rows_hw] == [r["evaluated"] for r in rows_direct]
     assert hw["steps"] == direct["steps"] and hw["completed"]
-    assert abs(hw["p_final"] - direct["p_optimum"]) <= 0.07  # the analytic study's bound
+    # The 200-subject analytic study's 95th percentile of |p_final - p_optimum| for one run is
+    # 0.158 (experiments/analytic_validation): one run is held to that bound.
+    assert abs(hw["p_final"] - direct["p_optimum"]) <= 0.16
     assert emu.board_mode is proto.BoardMode.UNPOWERED
 
 
