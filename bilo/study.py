@@ -16,12 +16,12 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
 from bilo import plugins, records
-from bilo.errors import ConfigError
+from bilo.errors import ConfigError, RunError
 from bilo.mapping import schedule_rng, sscm_day
 from bilo.optimizers.base import OptimizerRequest
 from bilo.progress import Progress
@@ -83,16 +83,34 @@ Task = Callable[[RunSpec], dict[str, Any]]
 PLAUSIBLE_TAU_S = (20.0, 120.0)
 
 
+def _failed(spec: RunSpec, error: RunError) -> dict[str, Any]:
+    """The row of a run or SSCM day that failed (a simulated subject fell, a rig fault)."""
+    return {
+        "subject": spec.subject,
+        "optimizer": spec.optimizer,
+        "seed": spec.seed,
+        "completed": False,
+        "failed": str(error),
+        "out_dir": str(spec.out_dir),
+    }
+
+
 def _run_quietly(spec: RunSpec) -> dict[str, Any]:
-    return run(spec, progress=None)
+    try:
+        return run(spec, progress=None)
+    except RunError as error:
+        return _failed(spec, error)
 
 
 def _sscm_quietly(spec: RunSpec) -> dict[str, Any]:
     """One subject's SSCM day (exactly `bilo sscm --subject N --seed S --out DIR`)."""
     assert spec.out_dir is not None
     out_dir = records.prepare_dir(spec.out_dir)
-    with make_backend(spec, stream=STREAM_SSCM) as backend:
-        day = sscm_day(backend, schedule_rng(spec.seed, spec.subject), out_dir)
+    try:
+        with make_backend(spec, stream=STREAM_SSCM) as backend:
+            day = sscm_day(backend, schedule_rng(spec.seed, spec.subject), out_dir)
+    except RunError as error:
+        return _failed(spec, error)
     return {
         "subject": spec.subject,
         "tau_s": day["tau_s"],
@@ -174,6 +192,8 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
 
     errors = values("p_error")
     return {
+        "runs": len(per_run),
+        "failed": sum(1 for r in per_run if "failed" in r),
         "p_error_mean": mean("p_error"),
         "p_error_sd": sd("p_error"),
         "p_error_median": float(np.median(errors)) if errors.size else None,
@@ -186,6 +206,11 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         "tau_true_mean": mean("tau_true_s"),
         "tau_true_sd": sd("tau_true_s"),
     }
+
+
+def _fitted(day: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
+    """Whether an SSCM day ran to its analysis (its tau and optimum exist)."""
+    return day is not None and "failed" not in day
 
 
 def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, Any]:
@@ -231,7 +256,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
                 optimizer=name,
                 minutes=spec.minutes,
                 seed=spec.seed,
-                tau_s=None if day is None else float(np.clip(day["tau_s"], *PLAUSIBLE_TAU_S)),
+                tau_s=None if not _fitted(day) else float(np.clip(day["tau_s"], *PLAUSIBLE_TAU_S)),
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
                 optimizer_options=spec.optimizer_options,
                 backend_options=spec.backend_options,
@@ -241,7 +266,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         wall0 = time.perf_counter()
         runs = spread(_run_quietly, specs, f"study {name}")
         for row, day in zip(runs, days, strict=True):
-            if day is not None:
+            if _fitted(day) and "failed" not in row:
                 row["tau_sscm_s"] = day["tau_s"]
                 row["p_optimum_sscm_day"] = day["p_optimum"]
                 row["p_error_sscm"] = abs(row["p_final"] - day["p_optimum"])

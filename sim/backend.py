@@ -5,8 +5,11 @@ Each breath, the physics walks on for the breath's length (drawn by the breath s
 length, is the breath's true mean cost; eq. 1 dynamics with the subject's tau and the noise at
 the subject's SNR make the measurement. Every onset the optimizer asks for goes to the device's
 controller at the next control tick. Standing is the metabolic model's standing cost with the
-physics at rest; walking (unpowered or powered) starts from the walker's start pose and goes on
-without a break from one walking condition to the next, as on a treadmill.
+physics at rest; walking (unpowered or powered) goes on without a break from one walking
+condition to the next, as on a treadmill. When the subject starts walking, the walker first
+walks `PREROLL_S` unassisted and unmeasured (the treadmill's start-up: the simulated person's
+start from a standing pose at full speed is not a person's, and the device's controller needs
+five strides for its phase estimate), as its landscape was measured.
 
 The subject's ground truth (true optimum, reduction possible, the noise SD's reference cost) is
 its measured landscape (`sim.landscape`), shipped or cached.
@@ -37,6 +40,8 @@ from sim.subjects import subject as draw_subject
 from sim.walker import AnkleAssist, Walker, WalkerConfig
 
 LOG = logging.getLogger(__name__)
+PREROLL_S = 20.0
+TICKS_PER_CHUNK = 250
 
 
 class SimBackend(Backend):
@@ -106,7 +111,12 @@ class SimBackend(Backend):
 
     def _walking(self) -> Walker:
         if self._walker is None:
-            self._walker = Walker(self._person, self._config)
+            walker = Walker(self._person, self._config)
+            while walker.time < PREROLL_S - 1e-9 and not walker.fell:
+                walker.step(TICKS_PER_CHUNK)
+            if walker.fell:
+                raise RunError(f"subject {self._person.number} fell while starting to walk")
+            self._walker = walker
         return self._walker
 
     def _power(self, walker: Walker, p: float) -> None:

@@ -90,6 +90,9 @@ def summarize(study: Result) -> str:
             f"{PLAUSIBLE_TAU_S[1]:g} s (above); the subjects' true tau "
             f"{first['tau_true_mean']:.1f} +- {_cell(first['tau_true_sd'], '.1f')} s"
         )
+    for row in study["sscm_days"] + study["per_run"]:
+        if "failed" in row:
+            lines.append(f"FAILED subject {row['subject']}: {row['failed']}")
     lines.append(f"records in {study['out_dir']}")
     return "\n".join(lines)
 

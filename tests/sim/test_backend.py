@@ -7,7 +7,7 @@ from bilo.backend import BackendRequest, Mode
 from bilo.breath import BreathSettings
 from bilo.errors import ConfigError
 from sim import surrogate
-from sim.backend import SimBackend, breathing_of
+from sim.backend import PREROLL_S, SimBackend, breathing_of
 from sim.subjects import subject
 
 
@@ -35,8 +35,9 @@ def test_standing_then_walking_breath_by_breath(terrain):
     walking = [backend.next_breath() for _ in range(15)]
     walker = backend.walker
     assert walker is not None and not walker.fell
-    # Breaths last whole control ticks, and the physics walked exactly as long as they lasted.
-    assert sum(b.h_s for b in walking) == pytest.approx(walker.time, abs=1e-9)
+    # Breaths last whole control ticks, and the physics walked exactly as long as they lasted
+    # (after its unmeasured start-up).
+    assert sum(b.h_s for b in walking) == pytest.approx(walker.time - PREROLL_S, abs=1e-9)
     assert walking[-1].t_s == pytest.approx(sum(b.h_s for b in standing + walking))
     x = _recovered_cost(walking, tau, standing[-1].y)
     # Gross cost of walking: standing plus several W/kg of the walker's own joint work.

@@ -1,0 +1,60 @@
+"""The seed's validation study in silico: SSCM day and 50-minute optimization per subject.
+
+    python experiments/validation_study/run.py                      # sim, 8 subjects
+    python experiments/validation_study/run.py --backend surrogate --subjects 16
+
+Prints the study's Table II analogue (as `bilo study` does) and a per-subject table in Markdown.
+"""
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from bilo.commands.study import summarize
+from bilo.study import StudySpec, run_study
+
+
+def per_subject(study: dict) -> str:
+    lines = [
+        "| subject | tau true s | tau SSCM s | SSCM optimum | true optimum | start | final "
+        "| steps | error vs true | error vs SSCM | reduction reached / possible % |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in study["per_run"]:
+        if "failed" in r or "tau_sscm_s" not in r:
+            lines.append(f"| {r['subject']} | failed: {r.get('failed', 'its SSCM day failed')} |")
+            continue
+        lines.append(
+            f"| {r['subject']} | {r['tau_true_s']:.1f} | {r['tau_sscm_s']:.1f} | "
+            f"{r['p_optimum_sscm_day']:.3f} | {r['p_optimum']:.3f} | {r['p_start']:.3f} | "
+            f"{r['p_final']:.3f} | {r['steps']} | {r['p_error']:.3f} | {r['p_error_sscm']:.3f} | "
+            f"{r['reduction_final_pct']:.1f} / {r['reduction_optimal_pct']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backend", default="sim")
+    parser.add_argument("--subjects", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--minutes", type=float, default=50.0)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix="bilo-validation-study-"))
+    study = run_study(
+        StudySpec(
+            backend=args.backend,
+            subjects=args.subjects,
+            minutes=args.minutes,
+            seed=args.seed,
+            out_dir=out,
+        )
+    )
+    print(summarize(study))
+    print()
+    print(per_subject(study))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""The loop end to end on the simulated backends: a short sim run and a seeded surrogate study."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bilo import records
+from bilo.cli import main
+from bilo.study import StudySpec, run_study
+
+
+def test_a_short_sim_run_end_to_end(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", "--backend", "sim", "--minutes", "3", "--seed", "2", "--json", "--quiet"]
+    assert main([*argv, "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["backend"] == "sim" and summary["completed"]
+    # About 19 breaths a minute for 3 minutes (irregular intervals, CV 0.25).
+    assert 45 <= summary["breaths"] <= 70
+    rows = list(records.read_records(out / records.BREATHS))
+    assert len(rows) == summary["breaths"]
+    assert rows[-1]["t_s"] == pytest.approx(180.0, abs=10.0)
+    # Every breath's onset lies within the safety bounds widened by the exploration's c = 0.08.
+    p_i = np.array([r["p_i"] for r in rows], dtype=float)
+    assert np.all((p_i >= 0.13 - 1e-9) & (p_i <= 0.58 + 1e-9))
+    # The measurement is a walking person's gross cost with SNR-4 noise around it.
+    y = np.array([r["y"] for r in rows])
+    assert 4.0 < y[len(y) // 2 :].mean() < 16.0
+    truth = json.loads((out / records.TRUTH).read_text())
+    assert truth["p_optimum"] == summary["p_optimum"]
+    assert summary["realtime_factor"] > 20
+
+
+@pytest.mark.slow
+def test_surrogate_study_converges_as_recorded(tmp_path):
+    """The seeded regression of convergence on the simulated subjects' landscapes."""
+    errors, starts = [], []
+    for seed in range(3):
+        study = run_study(
+            StudySpec(
+                backend="surrogate",
+                subjects=16,
+                minutes=50.0,
+                seed=seed,
+                out_dir=tmp_path / f"seed{seed}",
+                sscm=False,
+            )
+        )
+        errors += [r["p_error"] for r in study["per_run"]]
+        starts += [abs(r["p_start"] - r["p_optimum"]) for r in study["per_run"]]
+    errors_mean = float(np.mean(errors))
+    assert len(errors) == 48
+    assert errors_mean <= float(np.mean(starts)) + 0.005
+    assert errors_mean <= SURROGATE_ERROR_BOUND
+
+
+# Measured with this code: see experiments/validation_study/README.md.
+SURROGATE_ERROR_BOUND = 0.2
