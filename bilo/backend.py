@@ -10,7 +10,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -136,6 +136,12 @@ class BackendRequest:
     record_dir: Path | None = None
 
 
+class Flushable(Protocol):
+    """Something holding data back for a stream, sent on `flush`."""
+
+    def flush(self) -> None: ...
+
+
 class Backend(ABC):
     """A subject whose metabolic cost is measured breath by breath."""
 
@@ -161,6 +167,14 @@ class Backend(ABC):
     @abstractmethod
     def next_breath(self) -> Breath:
         """Advance the world until the next breath ends and return its measurement."""
+
+    def record(self, stream: Any) -> Flushable | None:
+        """Log what this backend sees beyond the breaths to a run's rerun recording.
+
+        A simulation has its bodies, forces and device to show; most backends have nothing
+        more (the default). Returns what to `flush` before the recording closes, or None.
+        """
+        return None
 
     def close(self) -> None:  # noqa: B027 - most backends hold nothing to release
         """Release what the backend holds (files, ports, physics)."""

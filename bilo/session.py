@@ -217,10 +217,12 @@ def _drive(
         if truth is not None:
             records.write_json(out_dir / records.TRUTH, truth)
         observers = []
+        backend_recording = None
         if rerun is not None:
             from bilo.rerun_log import RunRecorder, open_stream  # rerun only when recording
 
             stream = open_stream(rerun.path, rerun.spawn, name=out_dir.name)
+            backend_recording = backend.record(stream)
             observers.append(RunRecorder(stream, summary["tau_s"] or LITERATURE_TAU_S, truth))
         with records.RecordWriter(out_dir / records.BREATHS) as writer:
             writer.count = len(replay)
@@ -240,6 +242,9 @@ def _drive(
                 records.write_json(out_dir / records.SUMMARY, summary)
                 raise
             finally:
+                # The backend's own recording goes out before the run's closes the stream.
+                if backend_recording is not None:
+                    backend_recording.flush()
                 for observer in observers:
                     observer.close()
     summary.update(_outcome(backend, optimizer, result.breaths, wall0, result.simulated_s))

@@ -34,7 +34,9 @@ from bilo.breath import BreathSensor, BreathSettings, split_options
 from bilo.errors import ConfigError, RunError
 from bilo.validation import check_range
 from sim import landscape
+from sim.body import build_model
 from sim.landscape import Landscape
+from sim.recording import WalkRecorder
 from sim.subjects import Subject
 from sim.subjects import subject as draw_subject
 from sim.walker import AnkleAssist, Walker, WalkerConfig
@@ -65,6 +67,7 @@ class SimBackend(Backend):
         self._sensor: BreathSensor | None = None
         self._walker: Walker | None = None
         self._p: float | None = None
+        self._recorder: WalkRecorder | None = None
 
     @property
     def subject(self) -> SubjectInfo:
@@ -106,6 +109,11 @@ class SimBackend(Backend):
             raise ConfigError("set a mode before asking for breaths")
         return self._sensor.breathe(self._advance)
 
+    def record(self, stream: Any) -> WalkRecorder:
+        """Record the walker (bodies, forces, device, metabolics) to the run's stream."""
+        self._recorder = WalkRecorder(stream, build_model(self._person.body))
+        return self._recorder
+
     def close(self) -> None:
         self._walker = None
 
@@ -132,7 +140,15 @@ class SimBackend(Backend):
         ticks = max(1, round(h / dt))
         energy = walker.metabolics.energy_j
         start = walker.time
-        walker.step(ticks)
+        recorder = self._recorder
+        if recorder is None:
+            walker.step(ticks)
+        else:
+            assert self._sensor is not None
+            recorder.follow(walker, self._sensor.t_s - start)
+            for _ in range(ticks):
+                walker.step()
+                recorder.tick()
         if walker.fell:
             setting = "unpowered" if self._p is None else f"p = {self._p:.3f}"
             raise RunError(

@@ -3,7 +3,11 @@
 import argparse
 
 from bilo.command import Command, Result
+from bilo.commands.common import add_rerun
 from bilo.progress import Progress
+from sim.body import build_model
+from sim.recording import WalkRecorder
+from sim.subjects import subject
 from sim.walk import WalkConfig, walk
 
 
@@ -31,6 +35,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         help="powered: device torque as a fraction of the warm-up's peak ankle "
         "moment (default 0.5)",
     )
+    add_rerun(parser)
+    parser.add_argument(
+        "--rerun-body-hz",
+        type=float,
+        default=60.0,
+        help="with --rerun: how often the bodies' poses are recorded (default 60 Hz)",
+    )
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
@@ -42,7 +53,18 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         minutes=args.minutes,
         assist_fraction=args.assist_fraction,
     )
-    return walk(config, progress)
+    if args.rerun is None and not args.rerun_spawn:
+        return walk(config, progress)
+    from bilo.rerun_log import open_stream
+
+    stream = open_stream(args.rerun, args.rerun_spawn, name=f"walk-s{args.subject}")
+    recorder = WalkRecorder(stream, build_model(subject(args.subject).body), args.rerun_body_hz)
+    try:
+        return walk(config, progress, recorder)
+    finally:
+        recorder.flush()
+        stream.flush()
+        stream.disconnect()
 
 
 def _summarize(result: Result) -> str:

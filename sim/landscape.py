@@ -55,7 +55,9 @@ from sim.subjects import Subject
 from sim.walker import AnkleAssist, Walker, WalkerConfig
 
 # Sources that do not shape a landscape: editing them must not invalidate the caches.
-_NOT_PHYSICS = frozenset({"__init__.py", "backend.py", "commands.py", "eventcheck.py", "walk.py"})
+_NOT_PHYSICS = frozenset(
+    {"__init__.py", "backend.py", "commands.py", "eventcheck.py", "recording.py", "walk.py"}
+)
 SHIPPED = "landscapes"
 TICKS_PER_CHUNK = 250
 OPTIMUM_RESOLUTION = 0.001

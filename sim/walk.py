@@ -15,6 +15,7 @@ from bilo.errors import ConfigError, RunError
 from bilo.progress import Progress
 from bilo.validation import check_int, check_range
 from sim.gait import summarize
+from sim.recording import WalkRecorder
 from sim.subjects import subject as make_subject
 from sim.walker import AnkleAssist, Walker, WalkerConfig
 
@@ -70,17 +71,24 @@ def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
     return calls * substeps / (time.perf_counter() - begin)
 
 
-def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]:
-    """Walk and return the JSON object of `bilo walk` (see `interface.md`)."""
+def walk(
+    config: WalkConfig, progress: Progress | None = None, recorder: WalkRecorder | None = None
+) -> dict[str, Any]:
+    """Walk and return the JSON object of `bilo walk` (see `interface.md`).
+
+    With a `recorder`, every control tick of the walk is recorded (timeline: walking time).
+    """
     person = make_subject(config.subject)
     mass = person.body.mass_kg
     walker = Walker(person, WalkerConfig())
+    if recorder is not None:
+        recorder.follow(walker)
     bare = bare_steps_per_s(walker)
     total = config.warmup_s + 60.0 * config.minutes
     if progress is not None:
         progress.start(f"walk subject {config.subject}", total, "s")
     begin = time.perf_counter()
-    _advance(walker, config.warmup_s, progress, total)
+    _advance(walker, config.warmup_s, progress, total, recorder)
     warm = summarize(walker.gait.window(config.warmup_s / 2), mass)
     if config.exo == "powered" and not walker.fell:
         if not warm.strides:
@@ -90,7 +98,7 @@ def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]
         walker.assist = AnkleAssist(config.p, peak)
     start_t, start_x = walker.time, float(walker.data.qpos[0])
     walker.metabolics.reset_totals()
-    _advance(walker, total, progress, total)
+    _advance(walker, total, progress, total, recorder)
     wall = time.perf_counter() - begin
     if progress is not None:
         progress.finish()
@@ -132,9 +140,20 @@ def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]
     }
 
 
-def _advance(walker: Walker, until: float, progress: Progress | None, total: float) -> None:
+def _advance(
+    walker: Walker,
+    until: float,
+    progress: Progress | None,
+    total: float,
+    recorder: WalkRecorder | None = None,
+) -> None:
     while walker.time < until - 1e-9 and not walker.fell:
-        walker.step(TICKS_PER_CHUNK)
+        if recorder is None:
+            walker.step(TICKS_PER_CHUNK)
+        else:
+            for _ in range(TICKS_PER_CHUNK):
+                walker.step()
+                recorder.tick()
         if progress is not None:
             progress.update(walker.time, "fell" if walker.fell else "")
 

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 
 from bilo import loop, records, sscm
 from bilo.backends.analytic import AnalyticBackend, AnalyticSubject
@@ -24,3 +25,30 @@ def sscm_day(tmp_path: Path):
         return s, plan, data
 
     return run
+
+
+def _rrd_entities(path: Path) -> dict[str, tuple[list[float], list]]:
+    """{entity: (times in s, values)} of the scalar, text and translation columns of an .rrd."""
+    out: dict[str, tuple[list[float], list]] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        suffixes = (":scalars", ":text", ":translation")
+        value_col = next((n for n in batch.schema.names if n.endswith(suffixes)), None)
+        if value_col is None:
+            continue
+        nanoseconds = batch.column("session_time").cast("int64").to_numpy()
+        times = list(nanoseconds * 1e-9)
+        values = batch.column(value_col).to_pylist()
+        if not value_col.endswith(":translation"):
+            values = [v[0] if isinstance(v, list) else v for v in values]
+        t0, v0 = out.get(chunk.entity_path, ([], []))
+        out[chunk.entity_path] = (t0 + times, v0 + values)
+    return out
+
+
+@pytest.fixture
+def read_rrd():
+    """Read an .rrd file back with rerun's own reader: ``read_rrd(path) -> {entity: (t, v)}``."""
+    return _rrd_entities

@@ -8,26 +8,7 @@ from bilo import records
 from bilo.cli import main
 
 
-def _entities(path):
-    """{entity: (times in s, values)} of the scalar and text columns in an .rrd file."""
-    out = {}
-    for chunk in rr.chunk.RrdReader(path).stream():
-        if chunk.is_static:
-            continue
-        batch = chunk.to_record_batch()
-        names = batch.schema.names
-        value_col = next((n for n in names if n.endswith(":scalars") or n.endswith(":text")), None)
-        if value_col is None:
-            continue
-        nanoseconds = batch.column("session_time").cast("int64").to_numpy()
-        times = list(nanoseconds * 1e-9)
-        values = [v[0] if isinstance(v, list) else v for v in batch.column(value_col).to_pylist()]
-        t0, v0 = out.get(chunk.entity_path, ([], []))
-        out[chunk.entity_path] = (t0 + times, v0 + values)
-    return out
-
-
-def test_run_recording_reads_back_equal_to_the_records(tmp_path):
+def test_run_recording_reads_back_equal_to_the_records(tmp_path, read_rrd):
     rrd = tmp_path / "run.rrd"
     assert (
         main(
@@ -49,7 +30,7 @@ def test_run_recording_reads_back_equal_to_the_records(tmp_path):
         == 0
     )
     rows = list(records.read_records(tmp_path / "run" / records.BREATHS))
-    got = _entities(rrd)
+    got = read_rrd(rrd)
     for entity, key in (
         ("/breaths/measured", "y"),
         ("/setting/p_i", "p_i"),
@@ -72,7 +53,7 @@ def test_run_recording_reads_back_equal_to_the_records(tmp_path):
     assert len(got["/cost/instantaneous"][0]) == len(rows)
 
 
-def test_sscm_recording(tmp_path):
+def test_sscm_recording(tmp_path, read_rrd):
     rrd = tmp_path / "sscm.rrd"
     assert (
         main(
@@ -92,7 +73,7 @@ def test_sscm_recording(tmp_path):
         == 0
     )
     rows = list(records.read_records(tmp_path / "s" / records.BREATHS))
-    got = _entities(rrd)
+    got = read_rrd(rrd)
     assert len(got["/breaths/measured"][0]) == len(rows)
     assert len(got["/sscm/condition_mean"][0]) == len(rows)
     assert [line.split(":")[0] for line in got["/events"][1]] == [

@@ -1,0 +1,77 @@
+"""Rerun recordings of the walker: read back with rerun's reader and held against the physics."""
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from bilo.backend import Mode
+from bilo.breath import BreathSettings
+from bilo.cli import main
+from bilo.rerun_log import open_stream
+from sim.backend import PREROLL_S, SimBackend
+from sim.body import build_model
+from sim.recording import WalkRecorder
+from sim.subjects import subject
+
+
+def test_a_recorded_sim_session_shows_the_walker_on_the_breaths_timeline(
+    terrain, tmp_path, read_rrd
+):
+    person = subject(0)
+    backend = SimBackend(
+        person, terrain, BreathSettings(person.tau_s, noise_sd=0.0), np.random.default_rng(0)
+    )
+    rrd = tmp_path / "sim.rrd"
+    stream = open_stream(rrd, False, name="sim")
+    recorder = backend.record(stream)
+    backend.set_mode(Mode.STANDING)
+    standing = [backend.next_breath() for _ in range(3)]
+    backend.set_mode(Mode.POWERED, {"onset": 0.25})
+    walking = [backend.next_breath() for _ in range(12)]
+    recorder.flush()
+    stream.flush()
+    stream.disconnect()
+    walker = backend.walker
+    assert walker is not None
+    got = read_rrd(rrd)
+    ticks = round((walker.time - PREROLL_S) / (walker.config.substeps * walker.model.opt.timestep))
+    times, grf = got["/gait/grf/r"]
+    assert len(times) == ticks
+    # Walking starts on the session's timeline where standing ended, and ends with the breaths.
+    assert min(times) == pytest.approx(standing[-1].t_s, abs=0.01)
+    assert max(times) == pytest.approx(walking[-1].t_s, abs=0.01)
+    assert max(grf) > 0.8 * person.body.mass_kg * 9.81
+    valve = np.array(got["/leg/r/valve"][1])
+    assert set(valve) == {0.0, 1.0}
+    # The valve opens only past the onset: S >= p whenever it is on.
+    phase_t, phase = got["/leg/r/phase_S"]
+    on_t = np.array(got["/leg/r/valve"][0])[valve == 1.0]
+    phase_at = dict(zip(np.round(phase_t, 6), phase, strict=True))
+    assert all(phase_at[round(t, 6)] >= 0.25 for t in on_t)
+    assert {e.split()[-1] for e in got["/gait/events"][1]} == {"r", "l"}
+    # Bodies at about 60 Hz over the walk, posed where the physics had them at the end.
+    pose_t, translation = got["/walker/geoms/torso"]
+    assert len(pose_t) == pytest.approx((max(times) - min(times)) * 60, rel=0.05)
+    mujoco_geom = walker.model.geom("torso").id
+    last = translation[int(np.argmax(pose_t))]
+    np.testing.assert_allclose(np.ravel(last), walker.data.geom_xpos[mujoco_geom], atol=0.05)
+    static = {c.entity_path for c in rr.chunk.RrdReader(rrd).stream() if c.is_static}
+    assert {"/walker/geoms/torso", "/walker/geoms/foot_r", "/walker/floor"} <= static
+
+
+def test_bilo_walk_records_every_tick(tmp_path, read_rrd):
+    rrd = tmp_path / "walk.rrd"
+    argv = ["walk", "--minutes", "0.1", "--quiet", "--rerun", str(rrd), "--json"]
+    assert main(argv) == 0
+    got = read_rrd(rrd)
+    times, _ = got["/metabolics/instantaneous_w_per_kg"]
+    # 20 s warm-up and 6 s scored, sampled every 8 ms control tick.
+    assert len(times) == pytest.approx(26.0 / 0.008, abs=2)
+    assert "/leg/l/ankle_power_w" in got and "/walker/geoms/shank_l" in got
+
+
+def test_walk_recorder_needs_a_walker(tmp_path):
+    stream = open_stream(tmp_path / "x.rrd", False, name="x")
+    recorder = WalkRecorder(stream, build_model(subject(0).body))
+    with pytest.raises(RuntimeError, match="follow"):
+        recorder.tick()
