@@ -56,7 +56,16 @@ from sim.walker import AnkleAssist, Walker, WalkerConfig
 
 # Sources that do not shape a landscape: editing them must not invalidate the caches.
 _NOT_PHYSICS = frozenset(
-    {"__init__.py", "backend.py", "commands.py", "eventcheck.py", "recording.py", "walk.py"}
+    {
+        "__init__.py",
+        "backend.py",
+        "commands.py",
+        "eventcheck.py",
+        "gym_env.py",
+        "recording.py",
+        "surrogate.py",
+        "walk.py",
+    }
 )
 SHIPPED = "landscapes"
 TICKS_PER_CHUNK = 250

@@ -33,6 +33,9 @@ def test_notebook_runs(path, tmp_path):
         **os.environ,
         "BILO_NOTEBOOK_SUBJECTS": "3",
         "BILO_NOTEBOOK_MINUTES": "10",
+        # The physics-free stand-in for the same subjects: the notebooks' sim default costs an
+        # SSCM day of physics per subject, which tests/sim covers.
+        "BILO_NOTEBOOK_BACKEND": "surrogate",
         "MPLBACKEND": "Agg",
         "TMPDIR": str(tmp_path),
     }
