@@ -3,6 +3,7 @@
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from bilo import records
 from bilo.command import Command, Result
@@ -33,10 +34,19 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     spec = RunSpec(backend=args.backend, subject=args.subject, seed=args.seed, out_dir=args.out)
+    recording = args.rerun is not None or args.rerun_spawn
     with make_backend(spec, stream=STREAM_SSCM) as backend:
         if args.exact:
             return {**exact(backend), "out_dir": None}
         out_dir = prepare_dir(args.out or default_dir(run_label(spec, "sscm")))
+        stream = None
+        live = None
+        if recording:
+            from bilo.rerun_log import open_stream  # rerun only when recording
+
+            stream = open_stream(args.rerun, args.rerun_spawn, name=out_dir.name)
+            # What the backend shows live (a walker), before the day's breaths are drawn.
+            live = backend.record(stream)
         result = sscm_day(
             backend,
             schedule_rng(args.seed, args.subject),
@@ -44,8 +54,10 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
             tau_conditions=args.tau_from,
             progress=progress,
         )
-    if args.rerun is not None or args.rerun_spawn:
-        _record(out_dir, result, args)
+        if live is not None:
+            live.flush()
+    if stream is not None:
+        _record(stream, out_dir, result)
     truth = backend.subject.truth
     result["p_optimum_true"] = None if truth is None else truth.p_optimum
     result["tau_true_s"] = backend.subject.tau_s
@@ -53,14 +65,14 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     return result
 
 
-def _record(out_dir: Path, result: Result, args: argparse.Namespace) -> None:
-    from bilo.rerun_log import open_stream, record_sscm
+def _record(stream: Any, out_dir: Path, result: Result) -> None:
+    from bilo.rerun_log import record_sscm
 
     config = json.loads((out_dir / records.CONFIG).read_text())
     truth_path = out_dir / records.TRUTH
     truth = json.loads(truth_path.read_text()) if truth_path.exists() else None
     record_sscm(
-        open_stream(args.rerun, args.rerun_spawn, name=out_dir.name),
+        stream,
         list(records.read_records(out_dir / records.BREATHS)),
         result,
         config["protocol"],
