@@ -19,6 +19,7 @@ from bilo import __version__, plugins, records
 from bilo.backend import Backend, BackendRequest
 from bilo.errors import ConfigError, RunError
 from bilo.loop import Resume, optimize
+from bilo.metrics import session_metrics
 from bilo.optimizers.base import Optimizer, OptimizerRequest
 from bilo.optimizers.koller import KollerSettings
 from bilo.progress import Progress
@@ -248,6 +249,8 @@ def _drive(
                 for observer in observers:
                     observer.close()
     summary.update(_outcome(backend, optimizer, result.breaths, wall0, result.simulated_s))
+    rows = list(records.read_records(out_dir / records.BREATHS))
+    summary.update(session_metrics(rows, backend.subject.truth))
     summary["completed"] = True
     records.write_json(out_dir / records.SUMMARY, summary)
     return summary
@@ -274,7 +277,6 @@ def _outcome(
 def _summary(spec: RunSpec, backend: Backend, optimizer: Optimizer, start: float) -> dict[str, Any]:
     """The keys of a session's summary that do not depend on how it went."""
     truth = backend.subject.truth
-    settings = getattr(optimizer, "settings", None)
     return {
         "backend": spec.backend,
         "subject": spec.subject,
@@ -285,7 +287,8 @@ def _summary(spec: RunSpec, backend: Backend, optimizer: Optimizer, start: float
         "p_optimum": None if truth is None else truth.p_optimum,
         # What a noise-free SSCM day would call the optimum: the cubic through the true costs.
         "p_optimum_sscm": None if truth is None else minimum(noise_free_cubic(truth)),
-        "tau_s": None if settings is None else getattr(settings, "tau_s", None),
+        # The tau of the optimizer's sensor model, as `make_optimizer` chose it.
+        "tau_s": spec.tau_s or backend.subject.tau_s or LITERATURE_TAU_S,
         "tau_true_s": backend.subject.tau_s,
         "reduction_optimal_pct": None if truth is None else truth.possible_reduction_pct(),
         "out_dir": str(spec.out_dir),

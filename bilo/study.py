@@ -191,6 +191,12 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         return float(v.std(ddof=1)) if v.size > 1 else None
 
     errors = values("p_error")
+    completed = [r for r in per_run if "failed" not in r and r.get("p_optimum") is not None]
+    times = [r["time_to_within_005_min"] for r in completed]
+    reached = [t for t in times if t is not None]
+    # A run that never came within 0.05 took longer than any that did: it sorts last.
+    ranked = sorted(reached) + [float("inf")] * (len(times) - len(reached))
+    median_time = float(np.median(ranked)) if ranked else None
     return {
         "runs": len(per_run),
         "failed": sum(1 for r in per_run if "failed" in r),
@@ -203,6 +209,11 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         "reduction_final_mean": mean("reduction_final_pct"),
         "tau_mean": mean("tau_s"),
         "tau_sd": sd("tau_s"),
+        "time_to_within_005_median_min": (
+            median_time if median_time is not None and np.isfinite(median_time) else None
+        ),
+        "reached_within_005_fraction": len(reached) / len(times) if times else None,
+        "regret_mean_j_per_kg": mean("regret_j_per_kg"),
         "tau_true_mean": mean("tau_true_s"),
         "tau_true_sd": sd("tau_true_s"),
     }

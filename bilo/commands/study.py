@@ -60,12 +60,16 @@ def _cell(value: float | None, fmt: str) -> str:
     return "n/a" if value is None else format(value, fmt)
 
 
+def _kilo(value: float | None) -> float | None:
+    return None if value is None else value / 1000.0
+
+
 def summarize(study: Result) -> str:
     days = " with an SSCM day per subject" if study["sscm"] else ""
     header = (
         f"{'optimizer':<10} {'|p - true opt| mean +- sd':>25} {'median':>7} "
         f"{'|p - SSCM opt|':>15} {'reduction reached/possible %':>29} "
-        f"{'tau s mean +- sd':>17} {'wall s':>7}"
+        f"{'tau s mean +- sd':>17} {'to 0.05 min':>11} {'regret kJ/kg':>12} {'wall s':>7}"
     )
     lines = [
         f"study: {study['subjects']} subjects on {study['backend']}, {study['minutes']:g} min, "
@@ -81,6 +85,8 @@ def summarize(study: Result) -> str:
             f"{_cell(r['reduction_final_mean'], '.1f'):>18} / "
             f"{_cell(r['reduction_optimal_mean'], '.1f'):<8} "
             f"{_cell(r['tau_mean'], '.1f'):>9} +- {_cell(r['tau_sd'], '.1f'):<4} "
+            f"{_cell(r['time_to_within_005_median_min'], '.1f'):>11} "
+            f"{_cell(_kilo(r['regret_mean_j_per_kg']), '.2f'):>12} "
             f"{r['wall_s']:>7.1f}"
         )
     first = next(iter(study["results"].values()))
@@ -93,6 +99,10 @@ def summarize(study: Result) -> str:
     for row in study["sscm_days"] + study["per_run"]:
         if "failed" in row:
             lines.append(f"FAILED subject {row['subject']}: {row['failed']}")
+    lines.append(
+        "to 0.05 min: median minutes until p_k stays within 0.05 of the true optimum (n/a: "
+        "more than half never did); regret: excess metabolic energy over the session"
+    )
     lines.append(f"records in {study['out_dir']}")
     return "\n".join(lines)
 

@@ -195,10 +195,10 @@ class KollerOptimizer(Optimizer):
             "lambda_1": gradient,
             "y_bar_1": fit1.y1,
             "window_breaths": self.i,
-            "passed": self.w1 > s.w_thresh,
+            "passed": self._confident(self.w1),
             "alpha": None,
         }
-        if self.w1 > s.w_thresh:
+        if decision["passed"]:
             alpha = step_size(self.k, s.alpha0, s.a0, s.gamma)
             self.p_k = float(np.clip(self.p_k - alpha * gradient, s.p_min, s.p_max))
             self.k += 1
@@ -211,6 +211,10 @@ class KollerOptimizer(Optimizer):
             self.n_f = self.n_next
         self.n_next = window_end(s.n1, s.delta, self.f, self.n_f)
         return decision
+
+    def _confident(self, w1: float) -> bool:
+        """The seed's confidence test: take a step when the linear model's weight passes."""
+        return w1 > self.settings.w_thresh
 
     def state(self) -> dict[str, StateValue]:
         return {
