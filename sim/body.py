@@ -150,3 +150,44 @@ def build_spec(body_size: Anthropometry) -> mujoco.MjSpec:
 def build_model(body_size: Anthropometry) -> mujoco.MjModel:
     """Compile the walker for `body_size`."""
     return build_spec(body_size).compile()
+
+
+def add_exoskeleton(
+    spec: mujoco.MjSpec, body_size: Anthropometry, cuff_kg: float, plate_kg: float
+) -> None:
+    """Add the worn ankle exoskeletons of the seed to `spec` (both legs).
+
+    Per leg, the shank cuff (with the muscle and load cell, `cuff_kg`) and the heel plate
+    (`plate_kg`) as welded child bodies of the shank and foot, and the muscle's path: a spatial
+    tendon `exo_{side}` from `exo_shank_{side}` to `exo_heel_{side}` with a tension-only actuator
+    of the same name (force = ctrl + bias * length, in (-inf, 0], set by `sim.exo` each tick).
+    """
+    height, shank = body_size.height_m, body_size.shank_length
+    heel_x = -HEEL_BEHIND_ANKLE * height
+    sole_z = -(ANKLE_HEIGHT * height - CONTACT_RADIUS)
+    for side in SIDES:
+        # The cuff's mass sits behind the upper two thirds of the shank, where the muscle runs.
+        cuff = spec.body(f"shank_{side}").add_body(name=f"exo_cuff_{side}")
+        cuff.pos = np.array([-0.06, 0.0, -0.4 * shank])
+        cuff.mass = cuff_kg
+        # A 6 cm x 6 cm x 0.6 shank block, enough for the sagittal inertia of cuff and muscle.
+        cuff.inertia = (
+            cuff_kg
+            / 12.0
+            * np.array([0.06**2 + (0.6 * shank) ** 2, 0.06**2 + (0.6 * shank) ** 2, 2 * 0.06**2])
+        )
+        plate = spec.body(f"foot_{side}").add_body(name=f"exo_plate_{side}")
+        plate.pos = np.array([0.5 * heel_x, 0.0, 0.5 * sole_z])
+        plate.mass = plate_kg
+        # A 12 cm heel plate.
+        plate.inertia = plate_kg / 12.0 * np.array([0.12**2, 0.12**2, 0.12**2])
+        tendon = spec.add_tendon(name=f"exo_{side}")
+        tendon.wrap_site(f"exo_shank_{side}")
+        tendon.wrap_site(f"exo_heel_{side}")
+        actuator = spec.add_actuator(name=f"exo_{side}", target=f"exo_{side}")
+        actuator.trntype = mujoco.mjtTrn.mjTRN_TENDON
+        actuator.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        actuator.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        actuator.gainprm[0] = 1.0
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.forcerange = np.array([-1.0e4, 0.0])

@@ -1,8 +1,9 @@
 """One subject walking for a while at a fixed device setting: the figures of `bilo walk`.
 
-The walk starts with an unassisted warm-up (start-up transients are not scored); its last strides
-give the unassisted peak ankle moment, from which a powered device's torque is set. Figures are
-means over the scored window that follows.
+The walk starts with an unassisted warm-up (start-up transients are not scored); with a device
+worn ("unpowered" or "powered") the warm-up wears it unpowered and a powered device switches on
+after it. The device is sized from the subject's body mass (`sim.exo`). Figures are means over the
+scored window that follows.
 """
 
 import time
@@ -11,12 +12,13 @@ from typing import Any, Literal
 
 import mujoco
 
-from bilo.errors import ConfigError, RunError
+from bilo.errors import ConfigError
 from bilo.progress import Progress
 from bilo.validation import check_int, check_range
+from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.subjects import subject as make_subject
-from sim.walker import AnkleAssist, Walker, WalkerConfig
+from sim.walker import Walker, WalkerConfig
 
 ExoMode = Literal["none", "unpowered", "powered"]
 TICKS_PER_CHUNK = 250
@@ -28,12 +30,13 @@ class WalkConfig:
 
     Attributes:
         subject: subject number.
-        exo: "none", "unpowered" (until issue 4 the device's mass is not modelled, so this walks
-            as "none"), or "powered" (an ideal ankle torque source on the seed's timing law).
+        exo: "none" (no device worn), "unpowered" (worn, 150 kPa, never ON) or "powered" (the
+            pneumatic device on the seed's timing law, `sim.exo`).
         p: actuation onset for "powered".
         minutes: scored walking time after the warm-up.
         warmup_s: unassisted walking before the scored window.
-        assist_fraction: device torque while ON, as a fraction of the warm-up's peak ankle moment.
+        assist_fraction: the device's sizing (`ExoConfig.assist_fraction`): its torque at ON
+            pressure and late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
     """
 
     subject: int = 0
@@ -41,7 +44,7 @@ class WalkConfig:
     p: float | None = None
     minutes: float = 1.0
     warmup_s: float = 20.0
-    assist_fraction: float = 0.5
+    assist_fraction: float = 0.4
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)
@@ -53,7 +56,7 @@ class WalkConfig:
             check_range("p", self.p, 0.0, 0.63)
         check_range("minutes", self.minutes, 0.0, 600.0, low_open=True)
         check_range("warmup_s", self.warmup_s, 5.0, 600.0)
-        check_range("assist_fraction", self.assist_fraction, 0.0, 1.0)
+        check_range("assist_fraction", self.assist_fraction, 0.0, 1.0, low_open=True)
 
 
 def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
@@ -74,20 +77,16 @@ def walk(config: WalkConfig, progress: Progress | None = None) -> dict[str, Any]
     """Walk and return the JSON object of `bilo walk` (see `interface.md`)."""
     person = make_subject(config.subject)
     mass = person.body.mass_kg
-    walker = Walker(person, WalkerConfig())
+    exo = None if config.exo == "none" else ExoConfig(assist_fraction=config.assist_fraction)
+    walker = Walker(person, WalkerConfig(), exo=exo)
     bare = bare_steps_per_s(walker)
     total = config.warmup_s + 60.0 * config.minutes
     if progress is not None:
         progress.start(f"walk subject {config.subject}", total, "s")
     begin = time.perf_counter()
     _advance(walker, config.warmup_s, progress, total)
-    warm = summarize(walker.gait.window(config.warmup_s / 2), mass)
-    if config.exo == "powered" and not walker.fell:
-        if not warm.strides:
-            raise RunError(f"subject {config.subject} took no stride in the warm-up")
-        assert config.p is not None
-        peak = config.assist_fraction * warm.peak_ankle_moment_nm_per_kg * mass
-        walker.assist = AnkleAssist(config.p, peak)
+    if config.exo == "powered":
+        walker.set_device("powered", config.p)
     start_t, start_x = walker.time, float(walker.data.qpos[0])
     walker.metabolics.reset_totals()
     _advance(walker, total, progress, total)

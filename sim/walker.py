@@ -1,22 +1,26 @@
-"""The simulated subject walking: body, force plates, person and (optionally) ankle assistance.
+"""The simulated subject walking: body, force plates, person and (optionally) the exoskeleton.
 
 `Walker` steps physics in blocks of `substeps` MuJoCo steps per control tick; the person's PD law
 runs inside every physics step (affine actuator bias) while its targets and feedforward change at
 the control rate, like a nervous system that updates commands far more slowly than muscles
 respond. Walking is on level ground with the speed regulated to 1.2 m/s by the person.
+
+With `exo=ExoConfig()` the subject wears the seed's ankle exoskeletons (`sim.exo`: mass, tendon
+and pneumatic muscle), unpowered until `set_device("powered", p)`; the person feels the device's
+torque through `Person.control`, and `joint_torques` stays the person's own.
 """
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.validation import check_int, check_range
 from sim import reference
-from sim.body import SIDES, build_model
-from sim.controller import PhaseThresholdController
+from sim.body import SIDES, add_exoskeleton, build_spec
+from sim.exo import DeviceMode, ExoConfig, Exoskeleton
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
@@ -48,35 +52,6 @@ class WalkerConfig:
         check_range("fall_height", self.fall_height, 0.3, 0.95)
 
 
-@dataclass(frozen=True)
-class AnkleAssist:
-    """An ideal ankle torque source on the seed's timing law (until the exoskeleton of issue 4).
-
-    ON from p <= S until the leg's toe off (S_TO in the seed's law is the force plates' toe-off
-    event), S = time since this leg's heel strike over the 5-stride moving average of stride
-    time, both from the force plates. The command reaches the ankle after the
-    seed's 28 ms electromechanical delay and rises and falls with a first-order lag (`lag_s`,
-    our stand-in for the pneumatic muscle's pressure dynamics until issue 4 models them).
-
-    Attributes:
-        p: actuation onset (normalised stride time).
-        peak_nm: plantarflexion torque while ON, N m (positive number).
-        delay_s: electromechanical delay (seed: 28 ms).
-        lag_s: time constant of the torque's rise and fall.
-    """
-
-    p: float
-    peak_nm: float
-    delay_s: float = 0.028
-    lag_s: float = 0.05
-
-    def __post_init__(self) -> None:
-        check_range("p", self.p, 0.0, 1.0)
-        check_range("peak_nm", self.peak_nm, 0.0, 300.0)
-        check_range("delay_s", self.delay_s, 0.0, 0.2)
-        check_range("lag_s", self.lag_s, 0.0, 0.5)
-
-
 class Walker:
     """One subject walking; see the module docstring."""
 
@@ -85,14 +60,19 @@ class Walker:
         subject: Subject,
         config: WalkerConfig | None = None,
         gains: TrackingGains | None = None,
-        assist: AnkleAssist | None = None,
+        exo: ExoConfig | None = None,
         detector: DetectorConfig | None = None,
         metabolic: MetabolicConfig | None = None,
         person: Person | None = None,
     ) -> None:
         self.subject = subject
         self.config = config or WalkerConfig()
-        self.model = build_model(subject.body)
+        spec = build_spec(subject.body)
+        if exo is not None:
+            add_exoskeleton(
+                spec, subject.body, exo.cuff_share * exo.mass_kg, (1 - exo.cuff_share) * exo.mass_kg
+            )
+        self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.plates = ForcePlates(self.model, detector)
         body = subject.body
@@ -108,13 +88,8 @@ class Walker:
             subject.adapt_strides,
             gains,
         )
-        self.assist = assist
-        self._ankle_dofs = [self.model.joint(f"ankle_{s}").dofadr[0] for s in SIDES]
-        # The device's controller sees the same force-plate events as the gait recorder; its
-        # valve commands reach the ankle `delay_s` later (the electromechanical delay).
-        self.controller = PhaseThresholdController(assist.p if assist else 1.0)
-        self._commands: deque[tuple[float, tuple[bool, bool]]] = deque()
-        self._exo = [0.0, 0.0]
+        # The device's controller sees the same force-plate events as the gait recorder.
+        self.device = Exoskeleton(self.model, exo, body.mass_kg) if exo is not None else None
         self.fell = False
         self.diverged = False
         self.gait = GaitRecorder()
@@ -152,7 +127,19 @@ class Walker:
 
     def exo_torque(self) -> tuple[float, float]:
         """Device torque at (right, left) ankle, N m, plantarflexion negative."""
-        return self._exo[0], self._exo[1]
+        return self.device.torque if self.device is not None else (0.0, 0.0)
+
+    def set_device(self, mode: DeviceMode, p: float | None = None) -> None:
+        """Run the worn device "unpowered" (150 kPa, never ON) or "powered" at onset `p`."""
+        if self.device is None:
+            raise ConfigError("the walker wears no exoskeleton (built with exo=None)")
+        self.device.set_mode(mode, p)
+
+    def set_onset(self, p: float) -> None:
+        """A new onset for the powered device, taken at the next control tick."""
+        if self.device is None or self.device.mode != "powered":
+            raise ConfigError("set_onset needs a powered device (set_device('powered', p))")
+        self.device.controller.p = p
 
     # -- stepping ---------------------------------------------------------------------------
     def _start_pose(self) -> None:
@@ -181,6 +168,8 @@ class Walker:
         person, plates = self.person, self.plates
         bias = m.actuator_biasprm
         substeps = self.config.substeps
+        device = self.device
+        exo = (0.0, 0.0)
         # root_z slides relative to the pelvis body's rest height.
         fall_z = (
             self.config.fall_height * self.subject.body.leg_length
@@ -190,7 +179,6 @@ class Walker:
             if self.fell:
                 return
             events = plates.update(d)
-            self.controller.events(events)
             self.gait.events(events)
             grf = plates.vertical(d)
             qpos = d.qpos.tolist()
@@ -199,8 +187,11 @@ class Walker:
                 return
             time = float(d.time)
             qvel = d.qvel.tolist()
-            self._apply_assist(time)
-            person.control(time, qpos, qvel, grf, events, (self._exo[0], self._exo[1]))
+            if device is not None:
+                device.events(events)
+                device.update(time, d)
+                exo = device.torque
+            person.control(time, qpos, qvel, grf, events, exo)
             ctrl, kp, kd = person.commands
             d.ctrl[:6] = ctrl
             bias[:6, 1] = kp
@@ -212,7 +203,7 @@ class Walker:
                 person.stance["l"] and person.phase("l", time) >= LATE_STANCE,
             )
             dt = substeps * m.opt.timestep
-            self.gait.sample(dt, torques, velocities, (self._exo[0], self._exo[1]), late)
+            self.gait.sample(dt, torques, velocities, exo, late)
             self.metabolic_power_w = self.metabolics.sample(dt, torques, velocities)
             mujoco.mj_step(m, d, nstep=substeps)
             if d.time < time:
@@ -221,21 +212,3 @@ class Walker:
                 self.fell = True
                 self.diverged = True
                 return
-
-    def _apply_assist(self, time: float) -> None:
-        assist = self.assist
-        if assist is None:
-            return
-        dt = self.config.substeps * self.model.opt.timestep
-        follow = min(1.0, dt / assist.lag_s) if assist.lag_s > 0 else 1.0
-        if assist.p != self.controller.p:  # a new onset applies from this control tick
-            self.controller.p = assist.p
-        self._commands.append((time, self.controller.valves(time)))
-        while len(self._commands) > 1 and self._commands[1][0] <= time - assist.delay_s:
-            self._commands.popleft()
-        sent_at, valves = self._commands[0]
-        delayed = valves if sent_at <= time - assist.delay_s else (False, False)
-        for i, on in enumerate(delayed):
-            target = -assist.peak_nm if on else 0.0
-            self._exo[i] += follow * (target - self._exo[i])
-            self.data.qfrc_applied[self._ankle_dofs[i]] = self._exo[i]
