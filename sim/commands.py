@@ -27,9 +27,9 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--assist-fraction",
         type=float,
-        default=0.4,
-        help="device sizing: its torque at 600 kPa in late stance as a fraction of "
-        "1.6 N m/kg x body mass (default 0.4)",
+        default=0.5,
+        help="device sizing: its torque at 600 kPa and late-stance dorsiflexion as a "
+        "fraction of 1.6 N m/kg x body mass (default 0.5)",
     )
 
 

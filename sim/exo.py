@@ -19,9 +19,10 @@ Two sizing rules, both per subject and fixed when the walker is built:
   ankle at `slack_dorsiflexion_deg`, beyond the walker's largest dorsiflexion in gait (about 16
   degrees), so a quiet device never brakes the swing or the stance;
 * force: the muscle's section is set so that at the ON pressure, with the ankle at
-  `sizing_dorsiflexion_deg` (late-stance dorsiflexion), its torque is `assist_fraction` of the
-  body-mass rule `reference_moment_nm_per_kg` x body mass (1.6 N m/kg, the walker's unassisted
-  peak biological ankle moment measured in `sim.walk`'s warm-ups).
+  `sizing_dorsiflexion_deg` (15 degrees, the walker's peak late-stance dorsiflexion unassisted),
+  its torque is `assist_fraction` (0.5, the seed's "about 50%") of the body-mass rule
+  `reference_moment_nm_per_kg` x body mass (1.6 N m/kg, the walker's unassisted peak biological
+  ankle moment as `bilo walk` reports it).
 """
 
 import math
@@ -62,9 +63,9 @@ class ExoConfig:
 
     mass_kg: float = 2.02
     cuff_share: float = 0.75
-    assist_fraction: float = 0.4
+    assist_fraction: float = 0.5
     reference_moment_nm_per_kg: float = 1.6
-    sizing_dorsiflexion_deg: float = 12.0
+    sizing_dorsiflexion_deg: float = 15.0
     slack_dorsiflexion_deg: float = 22.0
     muscle_length_fraction: float = 0.75
     braid_angle_deg: float = 20.0
@@ -84,7 +85,9 @@ class ExoConfig:
 class Exoskeleton:
     """Both legs' devices on a compiled walker model that has `add_exoskeleton`'s elements."""
 
-    def __init__(self, model: mujoco.MjModel, config: ExoConfig, body_mass_kg: float) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, data: mujoco.MjData, config: ExoConfig, body_mass_kg: float
+    ) -> None:
         self.config = config
         self.controller = PhaseThresholdController(1.0)
         self.mode: DeviceMode = "unpowered"
@@ -101,8 +104,13 @@ class Exoskeleton:
             dof = int(model.joint(f"ankle_{side}").dofadr[0])
             self._arm_index.append(start + list(columns).index(dof))
         self._torque = [0.0, 0.0]
-        if self._actuators != [self._actuators[0], self._actuators[0] + 1]:
-            raise ConfigError("the exoskeleton's actuators must be adjacent, right then left")
+        # Views into the walker's model and data, taken once: fetching them costs more than the
+        # muscle's arithmetic, every control tick.
+        self._force = data.actuator_force
+        self._ctrl = data.ctrl
+        self._lengths = data.ten_length
+        self._jacobian = data.ten_J
+        self._bias = model.actuator_biasprm
 
         valve = config.valve
         rest = config.muscle_length_fraction * self.path_length(0.0)[0]
@@ -159,35 +167,31 @@ class Exoskeleton:
         negative (what the load cell and moment arm give)."""
         return self._torque[0], self._torque[1]
 
-    def tension(self, data: mujoco.MjData) -> tuple[float, float]:
+    def tension(self) -> tuple[float, float]:
         """Muscle tension (right, left) at the last physics step, N."""
-        force = data.actuator_force
+        force = self._force
         return -float(force[self._actuators[0]]), -float(force[self._actuators[1]])
 
-    def update(self, time: float, data: mujoco.MjData) -> None:
-        """One control tick: valve commands, pressures, and the muscles' force lines."""
+    def update(self, time: float) -> None:
+        """One control tick at `time`: valve commands, pressures, and the muscles' force lines."""
         on = self.controller.valves(time) if self.mode == "powered" else (False, False)
         self.valves_on = on
-        muscle, lines = self.muscle, self.lines
+        muscle, lines, torque = self.muscle, self.lines, self._torque
         rest, strap = muscle.rest_length_m, self.strap_m
-        first = self._actuators[0]
-        # Tension and moment arm at the last physics step (tension is minus the actuator force).
-        force = data.actuator_force[first : first + 2].tolist()
-        jacobian, arm = data.ten_J, self._arm_index
-        self._torque = [force[0] * float(jacobian[arm[0]]), force[1] * float(jacobian[arm[1]])]
-        # ten_length is from the last step's forward pass, one physics step old: close enough
-        # for the point the line is drawn through.
-        lengths = data.ten_length.tolist()
-        ctrl, slopes = [0.0, 0.0], [0.0, 0.0]
+        force, lengths, jacobian = self._force, self._lengths, self._jacobian
+        ctrl, bias = self._ctrl, self._bias
         for i in range(2):
+            actuator, tendon = self._actuators[i], self._tendons[i]
+            # Applied at the last physics step (the tension is minus the actuator force).
+            torque[i] = float(force[actuator] * jacobian[self._arm_index[i]])
             line = lines[i]
             line.command(time, on[i])
-            length = lengths[self._tendons[i]]
+            # ten_length is from the last step's forward pass, one physics step old: close
+            # enough for the point the line is drawn through.
+            length = float(lengths[tendon])
             tension, stiffness = muscle.force_and_stiffness(
                 line.advance(time), 1.0 - (length - strap) / rest
             )
             slope = stiffness / rest
-            ctrl[i] = slope * length - tension
-            slopes[i] = -slope
-        data.ctrl[first : first + 2] = ctrl
-        self._model.actuator_biasprm[first : first + 2, 1] = slopes
+            ctrl[actuator] = slope * length - tension
+            bias[actuator, 1] = -slope

@@ -36,7 +36,7 @@ class WalkConfig:
         minutes: scored walking time after the warm-up.
         warmup_s: unassisted walking before the scored window.
         assist_fraction: the device's sizing (`ExoConfig.assist_fraction`): its torque at ON
-            pressure and late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
+            pressure and peak late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
     """
 
     subject: int = 0
@@ -44,7 +44,7 @@ class WalkConfig:
     p: float | None = None
     minutes: float = 1.0
     warmup_s: float = 20.0
-    assist_fraction: float = 0.4
+    assist_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)

@@ -89,7 +89,9 @@ class Walker:
             gains,
         )
         # The device's controller sees the same force-plate events as the gait recorder.
-        self.device = Exoskeleton(self.model, exo, body.mass_kg) if exo is not None else None
+        self.device = (
+            Exoskeleton(self.model, self.data, exo, body.mass_kg) if exo is not None else None
+        )
         self.fell = False
         self.diverged = False
         self.gait = GaitRecorder()
@@ -189,7 +191,7 @@ class Walker:
             qvel = d.qvel.tolist()
             if device is not None:
                 device.events(events)
-                device.update(time, d)
+                device.update(time)
                 exo = device.torque
             person.control(time, qpos, qvel, grf, events, exo)
             ctrl, kp, kd = person.commands
