@@ -103,7 +103,6 @@ class Exoskeleton:
             columns = model.ten_J_colind[start : start + int(model.ten_J_rownnz[tendon])]
             dof = int(model.joint(f"ankle_{side}").dofadr[0])
             self._arm_index.append(start + list(columns).index(dof))
-        self._torque = [0.0, 0.0]
         # Views into the walker's model and data, taken once: fetching them costs more than the
         # muscle's arithmetic, every control tick.
         self._force = data.actuator_force
@@ -165,7 +164,16 @@ class Exoskeleton:
     def torque(self) -> tuple[float, float]:
         """Torque (right, left) about the ankles at the last physics step, N m, plantarflexion
         negative (what the load cell and moment arm give)."""
-        return self._torque[0], self._torque[1]
+        force, jacobian, arm, actuators = (
+            self._force,
+            self._jacobian,
+            self._arm_index,
+            self._actuators,
+        )
+        return (
+            float(force[actuators[0]] * jacobian[arm[0]]),
+            float(force[actuators[1]] * jacobian[arm[1]]),
+        )
 
     def tension(self) -> tuple[float, float]:
         """Muscle tension (right, left) at the last physics step, N."""
@@ -176,14 +184,11 @@ class Exoskeleton:
         """One control tick at `time`: valve commands, pressures, and the muscles' force lines."""
         on = self.controller.valves(time) if self.mode == "powered" else (False, False)
         self.valves_on = on
-        muscle, lines, torque = self.muscle, self.lines, self._torque
+        muscle, lines = self.muscle, self.lines
         rest, strap = muscle.rest_length_m, self.strap_m
-        force, lengths, jacobian = self._force, self._lengths, self._jacobian
-        ctrl, bias = self._ctrl, self._bias
+        lengths, ctrl, bias = self._lengths, self._ctrl, self._bias
         for i in range(2):
             actuator, tendon = self._actuators[i], self._tendons[i]
-            # Applied at the last physics step (the tension is minus the actuator force).
-            torque[i] = float(force[actuator] * jacobian[self._arm_index[i]])
             line = lines[i]
             line.command(time, on[i])
             # ten_length is from the last step's forward pass, one physics step old: close

@@ -1,0 +1,142 @@
+"""The pneumatic exoskeleton on the walker: masses, slack and sizing rules, and a short walk."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from bilo.errors import ConfigError
+from sim.exo import ExoConfig
+from sim.subjects import subject
+from sim.walker import Walker
+
+TICK_S = 0.008  # 4 physics steps of 2 ms
+
+
+def test_device_adds_its_mass_and_tendons_only_when_worn() -> None:
+    person = subject(0)
+    bare, worn = Walker(person), Walker(person, exo=ExoConfig())
+    assert bare.device is None and bare.model.ntendon == 0 and bare.model.nu == 6
+    assert worn.model.ntendon == 2 and worn.model.nu == 8
+    assert worn.model.body_mass.sum() - bare.model.body_mass.sum() == pytest.approx(2 * 2.02)
+    assert worn.model.body("exo_cuff_r").mass[0] == pytest.approx(0.75 * 2.02)
+    # The muscle pulls 10.1 cm behind the ankle axis with the foot at 0 degrees.
+    _, arm = worn.device.path_length(0.0)
+    assert arm == pytest.approx(0.101, rel=1e-6)
+    assert bare.exo_torque() == (0.0, 0.0)
+
+
+def test_slack_at_150_kpa_up_to_the_slack_angle_and_sized_at_600_kpa() -> None:
+    person = subject(3)
+    walker = Walker(person, exo=ExoConfig())
+    device, muscle = walker.device, walker.device.muscle
+    for angle in range(-30, 23):
+        path, _ = device.path_length(float(angle))
+        assert muscle.tension(150e3, device.contraction(path)) == 0.0, angle
+    path, _ = device.path_length(25.0)
+    assert muscle.tension(150e3, device.contraction(path)) > 0.0
+    # Sizing: at 15 degrees and 600 kPa, half of 1.6 N m/kg x body mass.
+    path, arm = device.path_length(15.0)
+    torque = arm * muscle.tension(600e3, device.contraction(path))
+    assert torque == pytest.approx(0.5 * 1.6 * person.body.mass_kg, rel=1e-9)
+    # A plantarflexed ankle (push-off) leaves even the ON muscle slack: it only ever pulls.
+    path, _ = device.path_length(-10.0)
+    assert muscle.tension(600e3, device.contraction(path)) == 0.0
+
+
+@pytest.fixture(scope="module")
+def short_walk() -> dict:
+    """6 s unpowered, then 6 s powered at p = 0.3, subject 0, recorded every control tick."""
+    walker = Walker(subject(0), exo=ExoConfig())
+    records = {"unpowered": [], "powered": []}
+    for mode in ("unpowered", "powered"):
+        if mode == "powered":
+            walker.set_device("powered", p=0.3)
+        for _ in range(750):
+            start = walker.time
+            walker.step()
+            device = walker.device
+            phases = [device.controller.phase(side, start) for side in ("r", "l")]
+            row = [start, *device.valves_on, *device.tension(), *walker.exo_torque()]
+            row += [line.pressure for line in device.lines]
+            row += [math.nan if s is None else s for s in phases]
+            records[mode].append(row)
+    qfrc = walker.data.qfrc_actuator.copy()
+    return {
+        "walker": walker,
+        "unpowered": np.array(records["unpowered"]),
+        "powered": np.array(records["powered"]),
+        "qfrc": qfrc,
+    }
+
+
+def test_unpowered_device_never_pulls_over_strides(short_walk: dict) -> None:
+    rows, walker = short_walk["unpowered"], short_walk["walker"]
+    assert not walker.fell
+    strides = [s for s in walker.gait.strides if s.end <= 6.0]
+    assert len(strides) >= 8
+    assert not rows[:, 1:3].any()  # valves never ON
+    assert np.all(rows[:, 3:5] == 0.0)  # exactly zero tension
+    assert np.all(rows[:, 7:9] == 150e3)
+
+
+def test_powered_device_pulls_only_while_its_valve_is_on_after_the_delay(short_walk: dict) -> None:
+    rows, walker = short_walk["powered"], short_walk["walker"]
+    assert not walker.fell
+    delay_ticks = math.ceil(0.028 / TICK_S)
+    onsets = 0
+    for leg in range(2):
+        on, tension, torque = rows[:, 1 + leg] > 0, rows[:, 3 + leg], rows[:, 5 + leg]
+        taut = tension > 0.0
+        assert taut.sum() > 50
+        # Pulling means plantarflexion torque, and only with the valve ON for the delay.
+        assert np.all(torque[taut] < 0.0) and np.all(torque[~taut] == 0.0)
+        for k in np.flatnonzero(taut):
+            assert on[k - delay_ticks : k + 1].all(), rows[k, 0]
+        for k in np.flatnonzero(on[1:] & ~on[:-1]) + 1:
+            onsets += 1
+            assert not taut[k : k + delay_ticks].any()
+            # S crosses p = 0.3 at this tick: it was below at the previous one, and the valve
+            # opens within one tick's phase advance (tick over the stride estimate, < 0.01).
+            phase, before = rows[k, 9 + leg], rows[k - 1, 9 + leg]
+            assert before < 0.3 <= phase < 0.3 + TICK_S / 0.7
+        assert rows[on, 7 + leg].max() > 590e3
+    assert onsets >= 5  # each leg's real stance, about every 1.8 s
+    peak = -rows[:, 5:7].min() / walker.subject.body.mass_kg
+    assert 0.5 < peak < 1.2
+
+
+def test_joint_torques_are_the_persons_own(short_walk: dict) -> None:
+    walker = short_walk["walker"]
+    data, model = walker.data, walker.model
+    own = walker.joint_torques()
+    assert own.shape == (6,)
+    assert np.array_equal(own, data.actuator_force[:6])
+    # The ankle's generalised actuator force is the person's plus the device's.
+    for side, i in (("r", 0), ("l", 1)):
+        dof = model.joint(f"ankle_{side}").dofadr[0]
+        assert short_walk["qfrc"][dof] == pytest.approx(own[2 + 3 * i] + walker.exo_torque()[i])
+    mujoco.mj_forward(model, data)  # leaves the walk where it was
+
+
+def test_onset_changes_at_the_next_tick_and_bad_modes_are_refused() -> None:
+    walker = Walker(subject(1), exo=ExoConfig())
+    with pytest.raises(ConfigError, match="powered"):
+        walker.set_onset(0.3)
+    with pytest.raises(ValueError, match=r"p must be in \[0, 1\]"):
+        walker.set_device("powered", p=1.5)
+    with pytest.raises(ConfigError, match="p is given exactly"):
+        walker.set_device("unpowered", p=0.3)
+    walker.set_device("powered", p=0.2)
+    walker.set_onset(0.45)
+    assert walker.device.controller.p == 0.45
+    with pytest.raises(ConfigError, match="no exoskeleton"):
+        Walker(subject(1)).set_device("unpowered")
+
+
+def test_exo_config_refuses_bad_values_naming_the_field() -> None:
+    with pytest.raises(ValueError, match="assist_fraction"):
+        ExoConfig(assist_fraction=1.5)
+    with pytest.raises(ValueError, match="slack_dorsiflexion_deg"):
+        ExoConfig(slack_dorsiflexion_deg=40.0)
