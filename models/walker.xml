@@ -57,7 +57,9 @@
           <inertial pos="0 0 -0.19" mass="3.36" diaginertia="0.05 0.05 0.005"/>
           <geom name="shank_r" type="capsule" fromto="0 0 0 0 0 -0.441" size="0.045"/>
           <!-- Attachment points for the ankle exoskeleton's tendon (issue 4): top-rear of the
-               shank and the back of the heel. -->
+               shank and the back of the heel. When the device is worn, sim/body.py
+               add_exoskeleton adds its masses, the tendon between these sites and its
+               tension-only actuator. -->
           <site name="exo_shank_r" pos="-0.08 0 -0.05"/>
           <body name="foot_r" pos="0 0 -0.441">
             <joint name="ankle_r" type="hinge" axis="0 -1 0" range="-50 30"/>

@@ -74,7 +74,8 @@ def main() -> None:
         "--assist-fraction",
         type=float,
         default=0.5,
-        help="device torque as a fraction of the unassisted peak ankle moment",
+        help="device sizing (ExoConfig.assist_fraction): torque at 600 kPa and 15 deg "
+        "dorsiflexion as a fraction of 1.6 N m/kg x body mass",
     )
     parser.add_argument("--events-minutes", type=float, default=10.0)
     parser.add_argument(

@@ -62,32 +62,35 @@ def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
     assert share["ankle"] > max(share["hip"], share["knee"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "not met yet: with the ideal assist at 50% of the unassisted peak moment the walker falls "
-        "2-22 s after the device switches on, at every onset tried (0.10, 0.35, 0.60)"
-    ),
-)
+@pytest.fixture(scope="module")
+def unpowered_walk() -> dict:
+    """Subject 1 wearing the device unpowered: the unassisted reference of the powered walks."""
+    return walk(WalkConfig(subject=1, exo="unpowered", minutes=0.5))
+
+
+def test_unpowered_device_walks_and_never_pulls(unpowered_walk: dict) -> None:
+    assert not unpowered_walk["fell"]
+    assert 1.0 <= unpowered_walk["speed_mps"] <= 1.25
+    assert unpowered_walk["exo_peak_torque_nm_per_kg"] == 0.0
+
+
 @pytest.mark.parametrize("p", [0.10, 0.60])
-def test_walker_keeps_walking_with_assistance(p: float) -> None:
+def test_walker_keeps_walking_with_the_powered_device(unpowered_walk: dict, p: float) -> None:
     assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5))
     assert not assisted["fell"]
-    assert 1.1 <= assisted["speed_mps"] <= 1.3
-
-
-@pytest.mark.parametrize("p", [0.10, 0.60])
-def test_walker_keeps_walking_with_30_percent_assistance(p: float) -> None:
-    unassisted = walk(WalkConfig(subject=1, minutes=0.5))
-    assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5, assist_fraction=0.3))
-    assert not assisted["fell"]
     assert 1.05 <= assisted["speed_mps"] <= 1.25
-    assert assisted["exo_peak_torque_nm_per_kg"] > 0.1
+    # Per-stride means: the toe bounce after each push-off counts as a stride without assistance
+    # (experiments/exo_walk/README.md), so a full stance's 0.8 N m/kg shows as about half.
     if p < 0.3:
-        # A long ON window lets the lagged torque reach its setting.
-        assert assisted["exo_peak_torque_nm_per_kg"] == pytest.approx(
-            0.3 * unassisted["peak_ankle_moment_nm_per_kg"], rel=0.1
+        # A long ON window: the pressure is full through late-stance dorsiflexion.
+        assert 0.35 <= assisted["exo_peak_torque_nm_per_kg"] <= 0.5
+        assert (
+            assisted["peak_ankle_moment_nm_per_kg"]
+            < unpowered_walk["peak_ankle_moment_nm_per_kg"] - 0.03
         )
+    else:
+        # Late onset: the muscle fills while the ankle already plantarflexes.
+        assert 0.1 <= assisted["exo_peak_torque_nm_per_kg"] <= 0.35
 
 
 def test_walk_is_deterministic() -> None:
