@@ -152,35 +152,56 @@ def build_model(body_size: Anthropometry) -> mujoco.MjModel:
     return build_spec(body_size).compile()
 
 
+def _add_rigid_mass(
+    body: mujoco.MjsBody, mass: float, pos: np.ndarray, inertia: np.ndarray
+) -> None:
+    """Fix a rigid part (`mass` at `pos` in the body's frame, principal inertia `inertia` along
+    the body's axes) onto `body`: the combined mass, centre of mass and full inertia tensor.
+
+    Merged rather than added as a child body: one body fewer per part keeps the physics step
+    cheaper, and a welded child would move with the segment anyway.
+    """
+    own, own_pos = body.mass, np.array(body.ipos)
+    total = own + mass
+    com = (own * own_pos + mass * pos) / total
+    tensor = np.diag(body.inertia) + np.diag(inertia)
+    for m, at in ((own, own_pos), (mass, pos)):
+        d = at - com
+        tensor += m * (d @ d * np.eye(3) - np.outer(d, d))
+    body.mass = total
+    body.ipos = com
+    body.inertia = np.zeros(3)  # MuJoCo takes one of the two forms
+    body.fullinertia = np.array(
+        [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
+    )
+
+
 def add_exoskeleton(
     spec: mujoco.MjSpec, body_size: Anthropometry, cuff_kg: float, plate_kg: float
 ) -> None:
     """Add the worn ankle exoskeletons of the seed to `spec` (both legs).
 
-    Per leg, the shank cuff (with the muscle and load cell, `cuff_kg`) and the heel plate
-    (`plate_kg`) as welded child bodies of the shank and foot, and the muscle's path: a spatial
-    tendon `exo_{side}` from `exo_shank_{side}` to `exo_heel_{side}` with a tension-only actuator
-    of the same name (force = ctrl + bias * length, in (-inf, 0], set by `sim.exo` each tick).
+    Per leg, the shank cuff (with the muscle and load cell, `cuff_kg`) merged into the shank and
+    the heel plate (`plate_kg`) into the foot, and the muscle's path: a spatial tendon
+    `exo_{side}` from `exo_shank_{side}` to `exo_heel_{side}` with a tension-only actuator of the
+    same name (force = ctrl + bias * length, in (-inf, 0], set by `sim.exo` each tick).
     """
     height, shank = body_size.height_m, body_size.shank_length
     heel_x = -HEEL_BEHIND_ANKLE * height
     sole_z = -(ANKLE_HEIGHT * height - CONTACT_RADIUS)
+    # The cuff, muscle and load cell as a 6 cm deep block behind the upper 60% of the shank,
+    # where the muscle runs; the heel plate as a 12 cm plate under the heel.
+    cuff_pos = np.array([-0.06, 0.0, -0.4 * shank])
+    cuff_inertia = (
+        cuff_kg
+        / 12.0
+        * np.array([0.06**2 + (0.6 * shank) ** 2, 0.06**2 + (0.6 * shank) ** 2, 2 * 0.06**2])
+    )
+    plate_pos = np.array([0.5 * heel_x, 0.0, 0.5 * sole_z])
+    plate_inertia = plate_kg / 12.0 * np.array([0.12**2, 0.12**2, 2 * 0.12**2])
     for side in SIDES:
-        # The cuff's mass sits behind the upper two thirds of the shank, where the muscle runs.
-        cuff = spec.body(f"shank_{side}").add_body(name=f"exo_cuff_{side}")
-        cuff.pos = np.array([-0.06, 0.0, -0.4 * shank])
-        cuff.mass = cuff_kg
-        # A 6 cm x 6 cm x 0.6 shank block, enough for the sagittal inertia of cuff and muscle.
-        cuff.inertia = (
-            cuff_kg
-            / 12.0
-            * np.array([0.06**2 + (0.6 * shank) ** 2, 0.06**2 + (0.6 * shank) ** 2, 2 * 0.06**2])
-        )
-        plate = spec.body(f"foot_{side}").add_body(name=f"exo_plate_{side}")
-        plate.pos = np.array([0.5 * heel_x, 0.0, 0.5 * sole_z])
-        plate.mass = plate_kg
-        # A 12 cm heel plate.
-        plate.inertia = plate_kg / 12.0 * np.array([0.12**2, 0.12**2, 0.12**2])
+        _add_rigid_mass(spec.body(f"shank_{side}"), cuff_kg, cuff_pos, cuff_inertia)
+        _add_rigid_mass(spec.body(f"foot_{side}"), plate_kg, plate_pos, plate_inertia)
         tendon = spec.add_tendon(name=f"exo_{side}")
         tendon.wrap_site(f"exo_shank_{side}")
         tendon.wrap_site(f"exo_heel_{side}")

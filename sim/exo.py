@@ -66,8 +66,8 @@ class ExoConfig:
     assist_fraction: float = 0.5
     reference_moment_nm_per_kg: float = 1.6
     sizing_dorsiflexion_deg: float = 15.0
-    slack_dorsiflexion_deg: float = 22.0
-    muscle_length_fraction: float = 0.75
+    slack_dorsiflexion_deg: float = 25.0
+    muscle_length_fraction: float = 0.85
     braid_angle_deg: float = 20.0
     bladder_pa: float = 8.0e6
     valve: ValveConfig = field(default_factory=ValveConfig)
