@@ -16,8 +16,9 @@ leg's toe off). No device at all is `Walker(exo=None)`.
 Two sizing rules, both per subject and fixed when the walker is built:
 
 * slack: the strap's length is set so that at the OFF pressure the muscle is just slack with the
-  ankle at `slack_dorsiflexion_deg`, beyond the walker's largest dorsiflexion in gait (about 16
-  degrees), so a quiet device never brakes the swing or the stance;
+  ankle at `slack_dorsiflexion_deg` (25 degrees), beyond the walker's largest dorsiflexion in
+  steady gait (16-18 degrees), so a quiet device never brakes the swing or the stance (the
+  start-up's first push-off can swing the ankle further: the device may pull then);
 * force: the muscle's section is set so that at the ON pressure, with the ankle at
   `sizing_dorsiflexion_deg` (15 degrees, the walker's peak late-stance dorsiflexion unassisted),
   its torque is `assist_fraction` (0.5, the seed's "about 50%") of the body-mass rule
@@ -113,6 +114,8 @@ class Exoskeleton:
 
         valve = config.valve
         rest = config.muscle_length_fraction * self.path_length(0.0)[0]
+        # The force per unit section, and so the free lengths, do not depend on the radius: size
+        # the strap with any, then the radius from the force rule.
         shape = McKibben(rest, 0.01, config.braid_angle_deg, config.bladder_pa)
         slack_path, _ = self.path_length(config.slack_dorsiflexion_deg)
         # Strap length: at OFF pressure the muscle reaches its free length exactly at the slack

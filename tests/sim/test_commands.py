@@ -56,3 +56,23 @@ def test_walk_json_has_the_interface_keys(capsys: pytest.CaptureFixture[str]) ->
 def test_walk_rejects_an_onset_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["walk", "--p", "0.9", "--quiet"]) == 2
     assert "p must be in [0, 0.63]" in capsys.readouterr().err
+
+
+def test_walk_unpowered_wears_the_device_that_never_pulls(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["walk", "--subject", "1", "--minutes", "0.1", "--json", "--quiet"]
+    assert main([*argv, "--unpowered"]) == 0
+    unpowered = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--no-exo"]) == 0
+    bare = json.loads(capsys.readouterr().out)
+    assert unpowered["exo"] == "unpowered" and unpowered["p"] is None
+    assert unpowered["exo_peak_torque_nm_per_kg"] == 0.0
+    assert not unpowered["fell"]
+    # The same subject, but 2 x 2.02 kg heavier on the legs: a different walk.
+    assert unpowered["speed_mps"] != bare["speed_mps"]
+
+
+def test_walk_rejects_a_device_sized_to_nothing(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["walk", "--p", "0.3", "--assist-fraction", "0", "--quiet"]) == 2
+    assert "assist_fraction must be in (0, 1]" in capsys.readouterr().err
