@@ -8,6 +8,7 @@ import pytest
 
 from bilo.errors import ConfigError
 from sim.exo import ExoConfig
+from sim.forceplate import GaitEvent
 from sim.subjects import subject
 from sim.walker import Walker
 
@@ -147,3 +148,35 @@ def test_exo_config_refuses_bad_values_naming_the_field() -> None:
         ExoConfig(assist_fraction=1.5)
     with pytest.raises(ValueError, match="slack_dorsiflexion_deg"):
         ExoConfig(slack_dorsiflexion_deg=40.0)
+
+
+def test_scripted_gait_events_drive_the_valve_and_pressure_with_the_delay() -> None:
+    """Right leg: heel strikes at 0 and 1 s (one 1 s stride), toe off at 1.62 s, known 4 ms
+    later; the body stands still, only the device's logic and pneumatics run."""
+    device = Walker(subject(0), exo=ExoConfig()).device
+    device.set_mode("powered", p=0.6)
+    device.events([GaitEvent(0.0, "r", "heel_strike"), GaitEvent(1.0, "r", "heel_strike")])
+    ticks = [1.0 + TICK_S * k for k in range(120)]
+    valve, pressure = [], []
+    for t in ticks:
+        if abs(t - 1.4) < 1e-9:
+            device.controller.p = 0.35  # a new onset mid-stance, S = 0.4: taken at this tick
+        if abs(t - 1.624) < 1e-9:
+            device.events([GaitEvent(1.62, "r", "toe_off")])
+        device.update(t)
+        valve.append(device.valves_on[0])
+        pressure.append(device.lines[0].pressure)
+    on_ticks = [t for t, v in zip(ticks, valve, strict=True) if v]
+    # ON from the tick the onset changed (S was already past it; p = 0.6 kept it OFF before).
+    assert on_ticks[0] == pytest.approx(1.4)
+    assert on_ticks[-1] == pytest.approx(1.616)  # the last tick before the toe off is known
+    t_on, t_off = on_ticks[0] + 0.028, 1.624 + 0.028
+    for t, p in zip(ticks, pressure, strict=True):
+        if t < t_on:
+            assert p == 150e3
+        elif t <= t_off:
+            assert p == pytest.approx(600e3 - 450e3 * math.exp(-(t - t_on) / 0.05), rel=1e-9)
+        else:
+            top = 600e3 - 450e3 * math.exp(-(t_off - t_on) / 0.05)
+            assert p == pytest.approx(150e3 + (top - 150e3) * math.exp(-(t - t_off) / 0.05))
+    assert not any(device.valves_on)
