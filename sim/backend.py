@@ -9,7 +9,8 @@ physics at rest; walking (unpowered or powered) goes on without a break from one
 condition to the next, as on a treadmill. When the subject starts walking, the walker first
 walks `PREROLL_S` unassisted and unmeasured (the treadmill's start-up: the simulated person's
 start from a standing pose at full speed is not a person's, and the device's controller needs
-five strides for its phase estimate), as its landscape was measured.
+five strides for its phase estimate), with the device worn unpowered, as its landscape was
+measured. The device is the one its landscape was measured with (`sim.exo.ExoConfig`).
 
 The subject's ground truth (true optimum, reduction possible, the noise SD's reference cost) is
 its measured landscape (`sim.landscape`), shipped or cached.
@@ -34,12 +35,12 @@ from bilo.breath import BreathSensor, BreathSettings, split_options
 from bilo.errors import ConfigError, RunError
 from bilo.validation import check_range
 from sim import landscape
-from sim.body import build_model
+from sim.exo import ExoConfig
 from sim.landscape import Landscape
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
 from sim.subjects import subject as draw_subject
-from sim.walker import AnkleAssist, Walker, WalkerConfig
+from sim.walker import Walker, WalkerConfig
 
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
@@ -56,8 +57,10 @@ class SimBackend(Backend):
         breathing: BreathSettings,
         rng: np.random.Generator,
         config: WalkerConfig | None = None,
+        exo: ExoConfig | None = None,
     ) -> None:
         self._person = subject
+        self._exo = exo or ExoConfig()
         self._landscape = terrain
         self._truth = terrain.truth()
         self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
@@ -90,7 +93,7 @@ class SimBackend(Backend):
             return None
         walker = self._walking()
         if mode is Mode.UNPOWERED:
-            walker.assist = None
+            walker.set_device("unpowered")
             self._p = None
             return None
         assert p is not None
@@ -111,7 +114,9 @@ class SimBackend(Backend):
 
     def record(self, stream: Any) -> WalkRecorder:
         """Record the walker (bodies, forces, device, metabolics) to the run's stream."""
-        self._recorder = WalkRecorder(stream, build_model(self._person.body))
+        self._recorder = WalkRecorder(
+            stream, Walker(self._person, self._config, exo=self._exo).model
+        )
         return self._recorder
 
     def close(self) -> None:
@@ -119,7 +124,7 @@ class SimBackend(Backend):
 
     def _walking(self) -> Walker:
         if self._walker is None:
-            walker = Walker(self._person, self._config)
+            walker = Walker(self._person, self._config, exo=self._exo)
             while walker.time < PREROLL_S - 1e-9 and not walker.fell:
                 walker.step(TICKS_PER_CHUNK)
             if walker.fell:
@@ -129,7 +134,7 @@ class SimBackend(Backend):
 
     def _power(self, walker: Walker, p: float) -> None:
         self._p = p
-        walker.assist = AnkleAssist(p, self._landscape.assist_peak_nm)
+        walker.set_device("powered", p)
 
     def _advance(self, h: float) -> tuple[float, float]:
         """Walk (or stand) about `h` seconds: (seconds elapsed, mean gross cost W/kg)."""

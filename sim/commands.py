@@ -32,8 +32,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         "--assist-fraction",
         type=float,
         default=0.5,
-        help="powered: device torque as a fraction of the warm-up's peak ankle "
-        "moment (default 0.5)",
+        help="device sizing: its torque at 600 kPa and late-stance dorsiflexion as a "
+        "fraction of 1.6 N m/kg x body mass (default 0.5)",
     )
     add_rerun(parser)
     parser.add_argument(

@@ -12,8 +12,9 @@ the landscape does not depend on the order of conditions:
 3. ``measure_s`` scored, in ``chunks`` equal parts whose spread gives the standard error of the
    mean (the gait's stride-to-stride variability: the landscape's only noise).
 
-Unpowered walking is measured the same way with the device worn and off, and its last strides
-give the subject's unassisted peak ankle moment, from which the device's torque is sized.
+Unpowered walking is measured the same way with the device worn at its OFF pressure (it never
+pulls); its scored strides give the subject's unassisted peak ankle moment. Every walk wears the
+device (`sim.exo`, sized by its own rules), unpowered through the warm-up.
 
 The measured points are smoothed with a cubic smoothing spline (scipy's
 ``make_smoothing_spline``, smoothing chosen by generalised cross-validation; equal weights, as
@@ -32,7 +33,7 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -49,10 +50,11 @@ from bilo.errors import RunError
 from bilo.progress import Progress
 from bilo.sensor import FloatArray
 from bilo.validation import check_int, check_range
+from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.metabolics import MetabolicConfig
 from sim.subjects import Subject
-from sim.walker import AnkleAssist, Walker, WalkerConfig
+from sim.walker import Walker, WalkerConfig
 
 # Sources that do not shape a landscape: editing them must not invalidate the caches.
 _NOT_PHYSICS = frozenset(
@@ -82,10 +84,7 @@ class LandscapeConfig:
         settle_s: walking at the setting before the scored window (adaptation).
         measure_s: the scored window.
         chunks: parts of the scored window for the standard error.
-        assist_fraction: the device's torque while ON, as a fraction of the subject's unassisted
-            peak ankle moment (the ideal torque source until the exoskeleton is modelled; 0.3
-            is the lower end of the seed's accepted 30-70%, where the present gait controller
-            walks without falling: see `experiments/walk_benchmark/README.md`).
+        exo: the device every walk wears.
     """
 
     grid_step: float = 0.025
@@ -93,7 +92,7 @@ class LandscapeConfig:
     settle_s: float = 60.0
     measure_s: float = 120.0
     chunks: int = 4
-    assist_fraction: float = 0.3
+    exo: ExoConfig = field(default_factory=ExoConfig)
 
     def __post_init__(self) -> None:
         check_range("grid_step", self.grid_step, 0.005, 0.225)
@@ -101,7 +100,6 @@ class LandscapeConfig:
         check_range("settle_s", self.settle_s, 0.0, 600.0)
         check_range("measure_s", self.measure_s, 10.0, 3600.0)
         check_int("chunks", self.chunks, 2, 100)
-        check_range("assist_fraction", self.assist_fraction, 0.0, 1.0, low_open=True)
 
     def grid(self) -> FloatArray:
         lo, hi = MAPPED_RANGE
@@ -123,8 +121,8 @@ class Landscape:
         unpowered_net_w_per_kg: net cost walking with the device worn and off.
         unpowered_sem_w_per_kg: its standard error.
         standing_w_per_kg: gross standing cost.
-        peak_ankle_moment_nm_per_kg: the unassisted peak biological ankle moment.
-        assist_peak_nm: the device's torque while ON, N m.
+        peak_ankle_moment_nm_per_kg: the unassisted peak biological ankle moment (unpowered).
+        exo_peak_torque_nm_per_kg: the device's mean peak torque per stride at each onset.
     """
 
     subject: int
@@ -136,7 +134,7 @@ class Landscape:
     unpowered_sem_w_per_kg: float
     standing_w_per_kg: float
     peak_ankle_moment_nm_per_kg: float
-    assist_peak_nm: float
+    exo_peak_torque_nm_per_kg: tuple[float, ...]
 
     def smooth(self) -> "SmoothCost":
         return SmoothCost(self.p, self.net_w_per_kg)
@@ -156,7 +154,7 @@ class Landscape:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "Landscape":
         fields = dict(data)
-        for name in ("p", "net_w_per_kg", "sem_w_per_kg"):
+        for name in ("p", "net_w_per_kg", "sem_w_per_kg", "exo_peak_torque_nm_per_kg"):
             fields[name] = tuple(float(v) for v in fields[name])
         return cls(**fields)
 
@@ -267,15 +265,15 @@ def compute(
     grid = config.grid()
     if progress is not None:
         progress.start(f"landscape of subject {subject.number}", grid.size + 1, "walks")
-    unpowered, unpowered_sem, peak = _walk(subject, config, None, 0.0)
-    assist_nm = config.assist_fraction * peak * subject.body.mass_kg
-    cost, sem = [], []
+    unpowered, unpowered_sem, peak, _ = _walk(subject, config, None)
+    cost, sem, device = [], [], []
     for done, p in enumerate(grid, start=1):
         if progress is not None:
             progress.update(done)
-        mean, se, _ = _walk(subject, config, float(p), assist_nm)
+        mean, se, _, exo_peak = _walk(subject, config, float(p))
         cost.append(mean)
         sem.append(se)
+        device.append(exo_peak)
     if progress is not None:
         progress.finish()
     return Landscape(
@@ -288,18 +286,18 @@ def compute(
         unpowered_sem_w_per_kg=unpowered_sem,
         standing_w_per_kg=MetabolicConfig().standing_w_per_kg,
         peak_ankle_moment_nm_per_kg=peak,
-        assist_peak_nm=assist_nm,
+        exo_peak_torque_nm_per_kg=tuple(device),
     )
 
 
 def _walk(
-    subject: Subject, config: LandscapeConfig, p: float | None, assist_nm: float
-) -> tuple[float, float, float]:
-    """(mean net W/kg, its standard error, peak ankle moment N m/kg) of one scored walk."""
-    walker = Walker(subject, WalkerConfig())
+    subject: Subject, config: LandscapeConfig, p: float | None
+) -> tuple[float, float, float, float]:
+    """(mean net W/kg, its standard error, peak ankle moment and device torque N m/kg)."""
+    walker = Walker(subject, WalkerConfig(), exo=config.exo)
     _advance(walker, config.warmup_s, p)
     if p is not None:
-        walker.assist = AnkleAssist(p, assist_nm)
+        walker.set_device("powered", p)
     scored_from = config.warmup_s + config.settle_s
     _advance(walker, scored_from, p)
     chunk_s = config.measure_s / config.chunks
@@ -310,7 +308,12 @@ def _walk(
         means.append(walker.metabolics.net_w_per_kg())
     gait = summarize(walker.gait.window(scored_from), subject.body.mass_kg)
     se = float(np.std(means, ddof=1) / math.sqrt(len(means)))
-    return float(np.mean(means)), se, gait.peak_ankle_moment_nm_per_kg
+    return (
+        float(np.mean(means)),
+        se,
+        gait.peak_ankle_moment_nm_per_kg,
+        gait.exo_peak_torque_nm_per_kg,
+    )
 
 
 def _advance(walker: Walker, until: float, p: float | None) -> None:

@@ -11,6 +11,7 @@ walker that made them line up):
     ``leg/r/p``                   the onset in effect (both legs share it)
     ``leg/<leg>/S_TO``            S at that leg's last toe off
     ``leg/<leg>/valve``           the valve command (0 or 1)
+    ``leg/<leg>/pressure_kpa``    the muscle's pressure
     ``leg/<leg>/exo_torque_nm``   the device's ankle torque (plantarflexion negative)
     ``leg/<leg>/ankle_moment_nm`` the person's own ankle moment
     ``leg/<leg>/ankle_power_w``   the person's ankle power
@@ -44,6 +45,8 @@ _SCALARS = (
     "leg/l/S_TO",
     "leg/r/valve",
     "leg/l/valve",
+    "leg/r/pressure_kpa",
+    "leg/l/pressure_kpa",
     "leg/r/exo_torque_nm",
     "leg/l/exo_torque_nm",
     "leg/r/ankle_moment_nm",
@@ -131,26 +134,35 @@ class WalkRecorder:
             raise RuntimeError("WalkRecorder.tick before follow")
         d = w.data
         time = float(d.time)
-        controller = w.controller
-        powered = w.assist is not None
+        device = w.device
         force, velocity = d.actuator_force, d.qvel
         (act_r, act_l), (dof_r, dof_l) = self._ankle_actuators, self._ankle_dofs
         grf = w.vertical_grf()
         exo = w.exo_torque()
-        phase_r, phase_l = controller.phase("r", time), controller.phase("l", time)
-        valve_r, valve_l = controller.valves(time) if powered else (False, False)
+        if device is None:
+            phase_r = phase_l = pressure_r = pressure_l = p = _NAN
+            valve_r = valve_l = False
+        else:
+            controller = device.controller
+            phase_r = _or_nan(controller.phase("r", time))
+            phase_l = _or_nan(controller.phase("l", time))
+            valve_r, valve_l = device.valves_on
+            pressure_r, pressure_l = (line.pressure / 1000.0 for line in device.lines)
+            p = controller.p if device.mode == "powered" else _NAN
         self._rows.append(
             (
                 time + self.offset_s,
                 grf[0],
                 grf[1],
-                _NAN if phase_r is None else phase_r,
-                _NAN if phase_l is None else phase_l,
-                controller.p if powered else _NAN,
+                phase_r,
+                phase_l,
+                p,
                 self._toe_off_phase["r"],
                 self._toe_off_phase["l"],
                 float(valve_r),
                 float(valve_l),
+                pressure_r,
+                pressure_l,
                 exo[0],
                 exo[1],
                 force[act_r],
@@ -165,9 +177,9 @@ class WalkRecorder:
             for event in events[self._events_seen :]:
                 self._texts[0].append(event.time + self.offset_s)
                 self._texts[1].append(f"{event.kind.replace('_', ' ')} {event.side}")
-                if event.kind == "toe_off":
-                    phase = controller.phase(event.side, event.time)
-                    self._toe_off_phase[event.side] = _NAN if phase is None else phase
+                if event.kind == "toe_off" and device is not None:
+                    phase = device.controller.phase(event.side, event.time)
+                    self._toe_off_phase[event.side] = _or_nan(phase)
             self._events_seen = len(events)
         if time >= self._next_pose:
             self._next_pose = max(self._next_pose + self._body_dt, time)
@@ -212,3 +224,7 @@ class WalkRecorder:
                     columns=rr.Transform3D.columns(translation=pos[:, i], quaternion=quat[:, i]),
                 )
             self._poses = ([], [], [])
+
+
+def _or_nan(value: float | None) -> float:
+    return _NAN if value is None else value

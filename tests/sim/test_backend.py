@@ -48,16 +48,18 @@ def test_the_device_follows_every_setting(terrain):
     backend = _noise_free(terrain)
     backend.set_mode(Mode.POWERED, {"onset": 0.3})
     walker = backend.walker
-    assert walker is not None and walker.assist is not None
-    assert walker.assist.p == 0.3
-    assert walker.assist.peak_nm == pytest.approx(terrain.assist_peak_nm)
+    assert walker is not None and walker.device is not None
+    device = walker.device
+    assert device.mode == "powered" and device.controller.p == 0.3
     backend.next_breath()
-    assert walker.controller.p == 0.3
+    assert max(device.tension()) >= 0.0
     backend.apply({"onset": 0.45})
     backend.next_breath()
-    assert walker.controller.p == 0.45
+    assert device.controller.p == 0.45
     backend.set_mode(Mode.UNPOWERED)
-    assert walker.assist is None
+    assert device.mode == "unpowered"
+    backend.next_breath()
+    assert device.valves_on == (False, False)
 
 
 def test_same_seed_same_breaths(terrain):

@@ -23,7 +23,7 @@ def test_grid_covers_the_mapped_range(tiny_config):
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("grid_step", 0.001), ("settle_s", -1.0), ("chunks", 1), ("assist_fraction", 0.0)],
+    [("grid_step", 0.001), ("settle_s", -1.0), ("chunks", 1), ("measure_s", 1.0)],
 )
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -63,9 +63,8 @@ def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path
     assert 2.0 < first.unpowered_net_w_per_kg < 15.0
     assert first.standing_w_per_kg == pytest.approx(1.4)
     assert 1.0 < first.peak_ankle_moment_nm_per_kg < 2.2
-    assert first.assist_peak_nm == pytest.approx(
-        tiny_config.assist_fraction * first.peak_ankle_moment_nm_per_kg * person.body.mass_kg
-    )
+    # The device pulls at every onset (a worn, powered exoskeleton), and never pushes.
+    assert all(0.05 < t < 1.5 for t in first.exo_peak_torque_nm_per_kg)
     truth = first.truth()
     assert 0.13 <= truth.p_optimum <= 0.58
     best = float(truth.net_cost(np.array([truth.p_optimum]))[0])
