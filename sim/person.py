@@ -46,6 +46,7 @@ DEG = math.pi / 180.0
 # the swing leg run on time since toe off over the normative swing duration, so an early or late
 # toe off does not leave a swinging leg on stance-phase targets.
 REFERENCE_TOE_OFF = 0.62
+CONTRA_HEEL_STRIKE = 0.5
 
 
 class Person(Protocol):
@@ -195,7 +196,11 @@ class TrackingPerson:
     def reference_phase(self, side: str, time: float) -> float:
         """The phase at which the leg's normative references are read (see REFERENCE_TOE_OFF)."""
         if self.stance[side]:
-            return min((time - self.last_hs[side]) / self.stride_time, REFERENCE_TOE_OFF)
+            own = (time - self.last_hs[side]) / self.stride_time
+            other = self.last_hs["l" if side == "r" else "r"]
+            if other > self.last_hs[side]:
+                own = max(own, CONTRA_HEEL_STRIKE + (time - other) / self.stride_time)
+            return min(own, REFERENCE_TOE_OFF)
         swing = (1.0 - REFERENCE_TOE_OFF) * self.stride_time
         return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
             (time - self.last_to[side]) / swing, 0.999

@@ -1,0 +1,234 @@
+"""CMA-ES search of the tracking person's shared gains (issue 3): human-like and robust to assist.
+
+One process (the machine is shared). Each candidate walks a few subjects: an unassisted warm-up,
+then from a copy of the warmed-up walker an unassisted scored window and scored windows with the
+ideal ankle assist at 50% of the warm-up's peak ankle moment switched on at two onsets per
+subject. The cost adds squared distances outside the accepted ranges of `physiology.md`, an
+angle-tracking penalty (without it the search finds a crouch, issue 3), penalties for flight
+phases, short double support, landing impacts and irregular strides, and heavy penalties for
+falls, unassisted or assisted. Usage:
+
+    python experiments/gait_search/search.py [--seed 3] [--evaluations 600] [--sigma 0.2]
+        [--plan short|long] [--start gains.json] [--out experiments/gait_search/best.json]
+
+The search is reproducible for a seed (CMA-ES draws from its own seeded generator and the walks
+are deterministic); its log goes to `--out` with a `.log` suffix.
+"""
+
+import argparse
+import copy
+import json
+import math
+from dataclasses import asdict, fields, replace
+from pathlib import Path
+
+import cma
+import numpy as np
+
+from sim import reference
+from sim.gait import summarize
+from sim.person import DEG, PHASE_BINS, TrackingGains
+from sim.subjects import subject
+from sim.walker import AnkleAssist, Walker
+
+HERE = Path(__file__).resolve().parent
+# (subject, assisted onsets) per walk, and the scored seconds of each. "short": the tallest, the
+# shortest and the heaviest of subjects 0-7, two onsets each, so that [0.1, 0.6] is covered;
+# "long": four subjects and onsets where the short plan's result still fell in 60 s walks.
+PLANS = {
+    "short": (((5, (0.1, 0.45)), (7, (0.2, 0.6)), (3, (0.3, 0.5))), 15.0),
+    "long": (((0, (0.3, 0.5)), (1, (0.1, 0.4)), (5, (0.2, 0.3)), (6, (0.4, 0.6))), 30.0),
+}
+WARMUP_S = 12.0
+ASSIST_FRACTION = 0.5
+# Ticks between samples of angles and forces: enough for means, cheap in Python.
+SAMPLE_TICKS = 4
+# Accepted ranges (physiology.md), narrowed a little so that the subjects not searched fit too.
+RANGES = {
+    "speed": (1.17, 1.23, 0.03),
+    "stride": (0.98, 1.20, 0.05),
+    "toe_off": (0.60, 0.66, 0.02),
+    "moment": (1.3, 1.7, 0.1),
+    "power": (2.3, 4.0, 0.5),
+    "net": (2.5, 4.5, 1.0),
+}
+
+
+def _outside(value: float, low: float, high: float, scale: float) -> float:
+    if not math.isfinite(value):
+        return 100.0
+    gap = max(low - value, value - high, 0.0)
+    return (gap / scale) ** 2
+
+
+def _run(walker: Walker, seconds: float) -> dict[str, float]:
+    """Walk `seconds` more, sampling tracking errors, support phases and vertical forces."""
+    end = walker.time + seconds
+    start = walker.time
+    person = walker.person
+    hip_ref = reference.HIP.table(PHASE_BINS) * DEG
+    knee_ref = reference.KNEE.table(PHASE_BINS) * DEG
+    ankle_ref = reference.ANKLE.table(PHASE_BINS) * DEG
+    weight = walker.subject.body.mass_kg * 9.81
+    err = np.zeros(3)
+    samples = 0
+    flight = double = 0
+    grf_peaks: list[float] = []
+    walker.metabolics.reset_totals()
+    x0 = float(walker.data.qpos[0])
+    while walker.time < end - 1e-9 and not walker.fell:
+        walker.step(SAMPLE_TICKS)
+        q = walker.data.qpos
+        t = walker.time
+        for i, side in enumerate(("r", "l")):
+            n = int(person.reference_phase(side, t) * PHASE_BINS)
+            j = 3 + 3 * i
+            err[0] += (q[j] - q[2] - hip_ref[n]) ** 2
+            err[1] += (q[j + 1] - knee_ref[n]) ** 2
+            err[2] += (q[j + 2] - ankle_ref[n]) ** 2
+        samples += 2
+        right, left = walker.vertical_grf()
+        loaded = (right > 20.0) + (left > 20.0)
+        flight += loaded == 0
+        double += loaded == 2
+        grf_peaks.append(max(right, left) / weight)
+    duration = walker.time - start
+    ticks = max(samples // 2, 1)
+    strides = walker.gait.window(start)
+    summary = summarize(strides, walker.subject.body.mass_kg)
+    durations = np.array([s.duration for s in strides]) if strides else np.array([np.nan])
+    return {
+        "fell": walker.fell,
+        "fraction_walked": duration / seconds,
+        "speed": (float(walker.data.qpos[0]) - x0) / duration if duration > 0 else 0.0,
+        "stride": summary.stride_time_s,
+        "toe_off": summary.toe_off_fraction,
+        "moment": summary.peak_ankle_moment_nm_per_kg,
+        "power": summary.peak_ankle_power_w_per_kg,
+        "net": walker.metabolics.net_w_per_kg() if walker.metabolics.duration_s > 0 else 99.0,
+        "angle_rms_deg": list(np.sqrt(err / max(samples, 1)) / DEG),
+        "flight": flight / ticks,
+        "double_support": double / ticks,
+        "grf_p99": float(np.percentile(grf_peaks, 99)) if grf_peaks else 9.0,
+        "stride_cv": float(np.std(durations) / np.mean(durations)) if strides else 1.0,
+        "ankle_share": summary.late_stance_work_share_ankle,
+    }
+
+
+def evaluate(gains: TrackingGains, plan: str = "short") -> tuple[float, list[dict]]:
+    """The search's cost of `gains` on one of `PLANS` and the per-walk figures behind it."""
+    walks, scored_s = PLANS[plan]
+    cost = 0.0
+    report = []
+    for number, onsets in walks:
+        person = subject(number)
+        walker = Walker(person, gains=gains)
+        while walker.time < WARMUP_S and not walker.fell:
+            walker.step(250)
+        if walker.fell:
+            cost += 1000.0 + 1000.0 * (1.0 - walker.time / WARMUP_S)
+            report.append({"subject": number, "fell_in_warmup": walker.time})
+            continue
+        warm = summarize(walker.gait.window(WARMUP_S / 2), person.body.mass_kg)
+        peak = ASSIST_FRACTION * warm.peak_ankle_moment_nm_per_kg * person.body.mass_kg
+        snapshot = copy.deepcopy(walker)
+        free = _run(walker, scored_s)
+        cost += _walk_cost(free, assisted=False)
+        report.append({"subject": number, "p": None, **free})
+        for p in onsets:
+            assisted = copy.deepcopy(snapshot)
+            if math.isfinite(peak):
+                assisted.assist = AnkleAssist(p, min(peak, 300.0))
+            figures = _run(assisted, scored_s)
+            cost += _walk_cost(figures, assisted=True)
+            report.append({"subject": number, "p": p, **figures})
+    return cost, report
+
+
+def _walk_cost(f: dict, assisted: bool) -> float:
+    if f["fell"]:
+        # Falling later is better than falling early, so the search has a slope to follow.
+        return (300.0 if assisted else 600.0) * (1.2 - f["fraction_walked"])
+    cost = 0.0
+    if assisted:
+        cost += 3.0 * _outside(f["speed"], 1.05, 1.35, 0.05)
+    else:
+        for key, (low, high, scale) in RANGES.items():
+            cost += _outside(f[key], low, high, scale)
+        # Lower net cost is better inside the range as well: the person should not waste work.
+        cost += 0.3 * max(f["net"] - 2.5, 0.0)
+        cost += 0.5 * max(0.5 - f["ankle_share"], 0.0) * 10
+    # Angle tracking: about the prototype's 6/4/7 deg is fine (issue 3).
+    cost += sum(max(e - 6.0, 0.0) ** 2 / 16.0 for e in f["angle_rms_deg"])
+    cost += 200.0 * f["flight"] + 20.0 * max(0.18 - f["double_support"], 0.0)
+    cost += max(f["grf_p99"] - 1.4, 0.0) ** 2 * 2.0
+    cost += (f["stride_cv"] / 0.03) ** 2 * 0.5
+    return cost
+
+
+NAMES = [f.name for f in fields(TrackingGains)]
+LOW = {
+    name: (0.0 if name.endswith(("_kp", "_kd")) or name == "min_swing_s" else -9.9)
+    for name in NAMES
+}
+
+
+def _scale(value: float, name: str) -> float:
+    if name.endswith("_deg"):
+        return 3.0
+    return max(abs(value), 0.05)
+
+
+def decode(x: np.ndarray, start: TrackingGains) -> TrackingGains:
+    values = {}
+    for name, xi in zip(NAMES, x, strict=True):
+        g0 = getattr(start, name)
+        bound = 29.9 if name.endswith("_deg") else 9.9
+        values[name] = float(np.clip(g0 + _scale(g0, name) * xi, LOW[name], bound))
+    values["min_swing_s"] = float(np.clip(values["min_swing_s"], 0.15, 0.45))
+    return replace(start, **values)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--evaluations", type=int, default=600)
+    parser.add_argument("--sigma", type=float, default=0.2)
+    parser.add_argument("--start", type=Path)
+    parser.add_argument("--plan", choices=sorted(PLANS), default="short")
+    parser.add_argument("--out", type=Path, default=HERE / "best.json")
+    args = parser.parse_args()
+    start = TrackingGains(**json.loads(args.start.read_text())) if args.start else TrackingGains()
+    es = cma.CMAEvolutionStrategy(
+        np.zeros(len(NAMES)),
+        args.sigma,
+        {"seed": args.seed, "maxfevals": args.evaluations, "verbose": -9},
+    )
+    best = (math.inf, start)
+    log = args.out.with_suffix(".log").open("w")
+    cost0, report0 = evaluate(start, args.plan)
+    log.write(json.dumps({"start_cost": cost0, "report": report0}) + "\n")
+    while not es.stop():
+        xs = es.ask()
+        costs = []
+        for x in xs:
+            gains = decode(np.asarray(x), start)
+            cost, report = evaluate(gains, args.plan)
+            costs.append(cost)
+            if cost < best[0]:
+                best = (cost, gains)
+                args.out.write_text(json.dumps(asdict(gains), indent=1) + "\n")
+                log.write(
+                    json.dumps({"evals": es.countevals, "cost": cost, "report": report}) + "\n"
+                )
+                log.flush()
+        es.tell(xs, costs)
+        log.write(
+            json.dumps({"evals": es.countevals, "median": float(np.median(costs)), "best": best[0]})
+            + "\n"
+        )
+        log.flush()
+
+
+if __name__ == "__main__":
+    main()
