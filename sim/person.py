@@ -171,6 +171,7 @@ class TrackingPerson:
         self._last_time = time
         self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
         self.last_to = dict.fromkeys(SIDES, time - 0.5 * self.nominal_stride)
+        self._unloaded = dict.fromkeys(SIDES, False)
         # The person's own gait clock runs at its preferred stride time. Following the measured
         # stride time instead was a slow positive feedback (a long stride slows the references,
         # which lengthens the next stride) that ended in falls after tens of seconds.
@@ -239,17 +240,20 @@ class TrackingPerson:
         vx, pitch_d = qvel[0], qvel[2]
         for event in events:
             side = event.side
+            self._unloaded[side] = event.kind == "toe_off"
             if event.kind == "heel_strike" and not self.stance[side]:
                 leg = SIDES.index(side)
                 swing_time = time - self.last_to[side]
                 ahead = self._ankle_x(leg, qpos) > self._ankle_x(1 - leg, qpos)
                 if ahead and swing_time > g.min_swing_s:
                     self._heel_strike(side, time)
-            elif event.kind == "toe_off" and self.stance[side]:
-                other = "l" if side == "r" else "r"
-                if self.stance[other]:
-                    self.stance[side] = False
-                    self.last_to[side] = time
+        # A stance foot that has left the floor starts its swing once the other leg carries the
+        # body. A toe off is kept until then rather than dropped: when it came just before the
+        # other heel strike, dropping it left the leg on stance control in the air, with no step.
+        for side, other in (("r", "l"), ("l", "r")):
+            if self.stance[side] and self._unloaded[side] and self.stance[other]:
+                self.stance[side] = False
+                self.last_to[side] = time
         # Stride-averaged walking speed for the push-off regulator (first-order, ~1 stride), and
         # its integral, so that the speed settles at the target rather than near it.
         dt = time - self._last_time
