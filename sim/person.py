@@ -92,26 +92,26 @@ class TrackingGains:
     b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
     """
 
-    torso_kp: float = 1.4389
-    torso_kd: float = 0.4653
-    torso_lean_deg: float = 8.7960
-    swing_hip_kp: float = 4.1667
-    swing_hip_kd: float = 2.3799
-    swing_knee_kp: float = 1.3578
-    swing_knee_kd: float = 0.6280
-    swing_ankle_kp: float = 0.1074
-    swing_ankle_kd: float = 0.0
-    stance_knee_kp: float = 9.9
-    stance_knee_kd: float = 0.3427
-    stance_ankle_kp: float = 1.1275
-    stance_ankle_kd: float = 0.0735
-    swing_thigh_offset_deg: float = 0.1445
-    push_off: float = 0.5603
-    speed_push_gain: float = 0.2326
-    speed_push_integral: float = -0.167
-    foot_cd: float = 0.0411
-    foot_cv: float = 0.1852
-    min_swing_s: float = 0.25
+    torso_kp: float = 1.8407
+    torso_kd: float = 0.1277
+    torso_lean_deg: float = 11.3451
+    swing_hip_kp: float = 1.7778
+    swing_hip_kd: float = 1.5914
+    swing_knee_kp: float = 2.0262
+    swing_knee_kd: float = 0.3905
+    swing_ankle_kp: float = 0.237
+    swing_ankle_kd: float = 0.0139
+    stance_knee_kp: float = 3.6384
+    stance_knee_kd: float = 0.0277
+    stance_ankle_kp: float = 0.4793
+    stance_ankle_kd: float = 0.1172
+    swing_thigh_offset_deg: float = -3.9205
+    push_off: float = 1.1535
+    speed_push_gain: float = 0.2869
+    speed_push_integral: float = -0.3251
+    foot_cd: float = 0.0107
+    foot_cv: float = 0.0601
+    min_swing_s: float = 0.1563
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -148,7 +148,7 @@ def evaluate(gains: TrackingGains, plan: str = "short") -> tuple[float, list[dic
 def _walk_cost(f: dict, assisted: bool) -> float:
     if f["fell"]:
         # Falling later is better than falling early, so the search has a slope to follow.
-        return (300.0 if assisted else 600.0) * (1.2 - f["fraction_walked"])
+        return (1000.0 if assisted else 2000.0) * (1.2 - f["fraction_walked"])
     cost = 0.0
     if assisted:
         cost += 3.0 * _outside(f["speed"], 1.05, 1.35, 0.05)
@@ -215,6 +215,8 @@ def main() -> None:
             gains = decode(np.asarray(x), start)
             cost, report = evaluate(gains, args.plan)
             costs.append(cost)
+            falls = sum(1 for walk in report if walk.get("fell", True))
+            log.write(json.dumps({"cost": cost, "falls": falls, "gains": asdict(gains)}) + "\n")
             if cost < best[0]:
                 best = (cost, gains)
                 args.out.write_text(json.dumps(asdict(gains), indent=1) + "\n")

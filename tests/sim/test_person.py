@@ -1,0 +1,75 @@
+"""The tracking person's gait clock, without physics."""
+
+import pytest
+
+from sim.forceplate import GaitEvent
+from sim.person import CONTRA_HEEL_STRIKE, REFERENCE_TOE_OFF, TrackingPerson
+
+
+def _person() -> TrackingPerson:
+    return TrackingPerson(
+        mass_kg=72.0,
+        thigh_m=0.44,
+        shank_m=0.44,
+        leg_length_m=0.95,
+        stride_time_s=1.1,
+        adapt_strides=20.0,
+    )
+
+
+def test_stance_reference_runs_on_time_since_heel_strike() -> None:
+    person = _person()
+    person.reset(0.0)
+    # Right at heel strike at t = 0; the left leg struck half a stride earlier.
+    assert person.reference_phase("r", 0.33) == pytest.approx(0.3)
+    assert person.reference_phase("r", 5.0) == REFERENCE_TOE_OFF
+
+
+def test_other_heel_strike_moves_stance_leg_to_push_off() -> None:
+    person = _person()
+    person.reset(0.0)
+    person.stance["l"] = False
+    person.last_to["l"] = 0.05
+    # The left heel lands early, at 40% of the right leg's stride: the right leg's references
+    # go on from the other heel strike's normative phase, not from 40%.
+    person._heel_strike("l", 0.44)
+    assert person.reference_phase("r", 0.44) == pytest.approx(CONTRA_HEEL_STRIKE)
+    assert person.reference_phase("r", 0.455) == pytest.approx(CONTRA_HEEL_STRIKE + 0.015 / 1.1)
+    # A late other heel strike changes nothing: the leg's own clock is further on.
+    person.reset(0.0)
+    person.stance["l"] = False
+    person._heel_strike("l", 0.66)
+    assert person.reference_phase("r", 0.66) == pytest.approx(0.6)
+
+
+def _tick(person: TrackingPerson, time: float, events: list[GaitEvent]) -> None:
+    # Right hip extended and left hip flexed: the left ankle is ahead of the right.
+    qpos = [0.0, 0.0, 0.0, -0.3, 0.1, 0.0, 0.3, 0.1, 0.0]
+    person.control(time, qpos, [0.0] * 9, (0.0, 500.0), events, (0.0, 0.0))
+
+
+def test_toe_off_before_the_other_heel_strike_starts_the_swing_at_that_strike() -> None:
+    person = _person()
+    person.reset(0.0)
+    person.stance["l"] = False
+    person.last_to["l"] = 0.0
+    # The right foot leaves the floor while the left is still in the air: the right leg keeps
+    # stance control (the body has no other support) ...
+    _tick(person, 0.60, [GaitEvent(0.60, "r", "toe_off")])
+    assert person.stance == {"r": True, "l": False}
+    # ... and swings as soon as the left heel strike is accepted.
+    _tick(person, 0.62, [GaitEvent(0.62, "l", "heel_strike")])
+    assert person.stance == {"r": False, "l": True}
+    assert person.last_to["r"] == 0.62
+
+
+def test_loaded_stance_foot_does_not_swing() -> None:
+    person = _person()
+    person.reset(0.0)
+    person.stance["l"] = False
+    person.last_to["l"] = 0.0
+    _tick(person, 0.62, [GaitEvent(0.62, "l", "heel_strike")])
+    assert person.stance == {"r": True, "l": True}
+    # A toe-brushing blip (toe off, then heel strike again) leaves the leg loaded and in stance.
+    _tick(person, 0.70, [GaitEvent(0.69, "r", "toe_off"), GaitEvent(0.70, "r", "heel_strike")])
+    assert person.stance["r"]
