@@ -6,13 +6,22 @@ PD law plus feedforward:
 
 * stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
   regulator, plus a low-gain PD on the normative ankle angle;
-* stance knee: a PD on the normative knee angle (meant as a compliant loading response; the
-  CMA-ES search made it stiff, see `experiments/walk_benchmark/README.md`);
+* stance knee: a PD on the normative knee angle, compliant enough (stiffness 3.6 M g L per rad)
+  to flex under load at heel strike;
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
   the swing hip's reaction on the trunk;
 * swing hip: the normative thigh angle in the world frame plus foot placement
   c_d * d + c_v * (v - v_target) (d: hip ahead of the stance ankle, v: hip velocity);
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
+
+Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
+after `min_swing_s` of swing. A stance leg swings once its foot has left the floor and the other
+leg is in stance, so a toe off just before the other heel strike waits for it. When the other
+heel lands early, the stance leg's references go on from the normative phase of that event
+(`CONTRA_HEEL_STRIKE`), so that its push-off falls in double support.
+
+The gains are shared by all subjects (dimensionless); `experiments/gait_search/` holds the
+CMA-ES search that set them, with assisted walks in its cost.
 
 The person responds to an exoskeleton in two ways. At once, its ankle feedforward drops by a
 fraction `reflex_unloading` of the device's present torque (force feedback from the unloaded
@@ -46,6 +55,7 @@ DEG = math.pi / 180.0
 # the swing leg run on time since toe off over the normative swing duration, so an early or late
 # toe off does not leave a swinging leg on stance-phase targets.
 REFERENCE_TOE_OFF = 0.62
+# The other leg's heel strike in the normative stride (Winter 1991: at about 50%).
 CONTRA_HEEL_STRIKE = 0.5
 
 
