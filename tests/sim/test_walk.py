@@ -49,7 +49,7 @@ def test_short_walk_speed_and_stride_time_are_human(minute_walk: dict) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: toe off at 0.556-0.565 of the stride for subjects 0-7 (5-min walks)",
+    reason="not met yet: toe off at 0.556-0.565 of the stride for subjects 0-7 (60-min benchmark)",
 )
 def test_short_walk_toe_off_is_human(minute_walk: dict) -> None:
     assert 0.58 <= minute_walk["toe_off_fraction"] <= 0.68
@@ -69,7 +69,7 @@ def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: net metabolic power 7.4-8.0 W/kg for subjects 0-7 (5-min walks)",
+    reason="not met yet: net metabolic power 7.4-8.0 W/kg for subjects 0-7 (60-min benchmark)",
 )
 def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
