@@ -6,13 +6,22 @@ PD law plus feedforward:
 
 * stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
   regulator, plus a low-gain PD on the normative ankle angle;
-* stance knee: a PD on the normative knee angle (meant as a compliant loading response; the
-  CMA-ES search made it stiff, see `experiments/walk_benchmark/README.md`);
+* stance knee: a PD on the normative knee angle, compliant enough (stiffness 3.6 M g L per rad)
+  to flex under load at heel strike;
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
   the swing hip's reaction on the trunk;
 * swing hip: the normative thigh angle in the world frame plus foot placement
   c_d * d + c_v * (v - v_target) (d: hip ahead of the stance ankle, v: hip velocity);
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
+
+Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
+after `min_swing_s` of swing. A stance leg swings once its foot has left the floor and the other
+leg is in stance, so a toe off just before the other heel strike waits for it. When the other
+heel lands early, the stance leg's references go on from the normative phase of that event
+(`CONTRA_HEEL_STRIKE`), so that its push-off falls in double support.
+
+The gains are shared by all subjects (dimensionless); `experiments/gait_search/` holds the
+CMA-ES search that set them, with assisted walks in its cost.
 
 The person responds to an exoskeleton in two ways. At once, its ankle feedforward drops by a
 fraction `reflex_unloading` of the device's present torque (force feedback from the unloaded
@@ -46,6 +55,8 @@ DEG = math.pi / 180.0
 # the swing leg run on time since toe off over the normative swing duration, so an early or late
 # toe off does not leave a swinging leg on stance-phase targets.
 REFERENCE_TOE_OFF = 0.62
+# The other leg's heel strike in the normative stride (Winter 1991: at about 50%).
+CONTRA_HEEL_STRIKE = 0.5
 
 
 class Person(Protocol):
@@ -91,26 +102,26 @@ class TrackingGains:
     b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
     """
 
-    torso_kp: float = 1.4389
-    torso_kd: float = 0.4653
-    torso_lean_deg: float = 8.7960
-    swing_hip_kp: float = 4.1667
-    swing_hip_kd: float = 2.3799
-    swing_knee_kp: float = 1.3578
-    swing_knee_kd: float = 0.6280
-    swing_ankle_kp: float = 0.1074
-    swing_ankle_kd: float = 0.0
-    stance_knee_kp: float = 9.9
-    stance_knee_kd: float = 0.3427
-    stance_ankle_kp: float = 1.1275
-    stance_ankle_kd: float = 0.0735
-    swing_thigh_offset_deg: float = 0.1445
-    push_off: float = 0.5603
-    speed_push_gain: float = 0.2326
-    speed_push_integral: float = -0.167
-    foot_cd: float = 0.0411
-    foot_cv: float = 0.1852
-    min_swing_s: float = 0.25
+    torso_kp: float = 1.8407
+    torso_kd: float = 0.1277
+    torso_lean_deg: float = 11.3451
+    swing_hip_kp: float = 1.7778
+    swing_hip_kd: float = 1.5914
+    swing_knee_kp: float = 2.0262
+    swing_knee_kd: float = 0.3905
+    swing_ankle_kp: float = 0.237
+    swing_ankle_kd: float = 0.0139
+    stance_knee_kp: float = 3.6384
+    stance_knee_kd: float = 0.0277
+    stance_ankle_kp: float = 0.4793
+    stance_ankle_kd: float = 0.1172
+    swing_thigh_offset_deg: float = -3.9205
+    push_off: float = 1.1535
+    speed_push_gain: float = 0.2869
+    speed_push_integral: float = -0.3251
+    foot_cd: float = 0.0107
+    foot_cv: float = 0.0601
+    min_swing_s: float = 0.1563
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -170,6 +181,7 @@ class TrackingPerson:
         self._last_time = time
         self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
         self.last_to = dict.fromkeys(SIDES, time - 0.5 * self.nominal_stride)
+        self._unloaded = dict.fromkeys(SIDES, False)
         # The person's own gait clock runs at its preferred stride time. Following the measured
         # stride time instead was a slow positive feedback (a long stride slows the references,
         # which lengthens the next stride) that ended in falls after tens of seconds.
@@ -195,7 +207,11 @@ class TrackingPerson:
     def reference_phase(self, side: str, time: float) -> float:
         """The phase at which the leg's normative references are read (see REFERENCE_TOE_OFF)."""
         if self.stance[side]:
-            return min((time - self.last_hs[side]) / self.stride_time, REFERENCE_TOE_OFF)
+            own = (time - self.last_hs[side]) / self.stride_time
+            other = self.last_hs["l" if side == "r" else "r"]
+            if other > self.last_hs[side]:
+                own = max(own, CONTRA_HEEL_STRIKE + (time - other) / self.stride_time)
+            return min(own, REFERENCE_TOE_OFF)
         swing = (1.0 - REFERENCE_TOE_OFF) * self.stride_time
         return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
             (time - self.last_to[side]) / swing, 0.999
@@ -234,17 +250,20 @@ class TrackingPerson:
         vx, pitch_d = qvel[0], qvel[2]
         for event in events:
             side = event.side
+            self._unloaded[side] = event.kind == "toe_off"
             if event.kind == "heel_strike" and not self.stance[side]:
                 leg = SIDES.index(side)
                 swing_time = time - self.last_to[side]
                 ahead = self._ankle_x(leg, qpos) > self._ankle_x(1 - leg, qpos)
                 if ahead and swing_time > g.min_swing_s:
                     self._heel_strike(side, time)
-            elif event.kind == "toe_off" and self.stance[side]:
-                other = "l" if side == "r" else "r"
-                if self.stance[other]:
-                    self.stance[side] = False
-                    self.last_to[side] = time
+        # A stance foot that has left the floor starts its swing once the other leg carries the
+        # body. A toe off is kept until then rather than dropped: when it came just before the
+        # other heel strike, dropping it left the leg on stance control in the air, with no step.
+        for side, other in (("r", "l"), ("l", "r")):
+            if self.stance[side] and self._unloaded[side] and self.stance[other]:
+                self.stance[side] = False
+                self.last_to[side] = time
         # Stride-averaged walking speed for the push-off regulator (first-order, ~1 stride), and
         # its integral, so that the speed settles at the target rather than near it.
         dt = time - self._last_time
