@@ -5,9 +5,10 @@ pneumatic exoskeleton (`sim.exo`, sized at 50% of the reference moment): per wal
 warm-up, then an unpowered scored window, and walks from the same start powered at two onsets
 per subject. (The shipped gains were found before the physical device existed, with an ideal
 ankle torque at 50% of the warm-up's peak moment in its place: see README.md.) The cost adds
-squared distances outside the accepted ranges of `physiology.md`, an angle-tracking penalty (without it the search finds a crouch, issue 3), penalties for flight
-phases, short double support, landing impacts and irregular strides, and heavy penalties for
-falls, unassisted or assisted. Usage:
+squared distances outside the accepted ranges of `physiology.md`, an angle-tracking penalty
+(without it the search finds a crouch, issue 3), penalties for flight phases, short double
+support, landing impacts and irregular strides, and heavy penalties for falls, unassisted or
+assisted. Usage:
 
     python experiments/gait_search/search.py [--seed 3] [--evaluations 600] [--sigma 0.2]
         [--plan short|long] [--start gains.json] [--out experiments/gait_search/best.json]
