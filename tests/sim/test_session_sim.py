@@ -55,5 +55,7 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
     assert errors_mean <= SURROGATE_ERROR_BOUND
 
 
-# Measured with this code: see experiments/validation_study/README.md.
-SURROGATE_ERROR_BOUND = 0.2
+# The seed's optimizer measured 0.162 on these 48 runs (experiments/optimizer_comparison,
+# README.md), about 2 standard errors of margin. The subjects' optima mostly lie at 0.13, below
+# the safety bounds [0.21, 0.50], so no run can end closer than 0.08 to them.
+SURROGATE_ERROR_BOUND = 0.18
