@@ -211,7 +211,9 @@ def _file_name(subject: int) -> str:
 
 def shipped(subject: int, key: str) -> Landscape | None:
     """The landscape shipped in the package for `subject`, if it was computed under `key`."""
-    entry = resources.files("sim").joinpath(SHIPPED, _file_name(subject))
+    # One segment at a time: an editable install's package may be a MultiplexedPath, whose
+    # joinpath takes one.
+    entry = resources.files("sim") / SHIPPED / _file_name(subject)
     if not entry.is_file():
         return None
     landscape = Landscape.from_json(json.loads(entry.read_text()))

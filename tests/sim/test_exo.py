@@ -85,7 +85,7 @@ def test_unpowered_device_never_pulls_over_strides(short_walk: dict) -> None:
     # past the slack angle), exactly zero tension over every stride.
     walking = rows[:, 0] >= 2.0
     strides = [s for s in walker.gait.strides if s.start >= 2.0 and s.end <= 6.0]
-    assert len(strides) >= 6
+    assert len(strides) >= 4  # both legs' strides of about 1.2 s
     assert np.all(rows[walking, 3:5] == 0.0)
 
 

@@ -92,23 +92,26 @@ def test_unpowered_device_walks_and_never_pulls(unpowered_walk: dict) -> None:
     assert unpowered_walk["exo_peak_torque_nm_per_kg"] == 0.0
 
 
-@pytest.mark.parametrize("p", [0.10, 0.60])
+# Onsets 0.10 and 0.45: the valve's window runs from p to the force plates' toe off (about 0.56
+# of the stride with the retuned gait), so from about 0.5 on the device never switches on.
+@pytest.mark.parametrize("p", [0.10, 0.45])
 def test_walker_keeps_walking_with_the_powered_device(unpowered_walk: dict, p: float) -> None:
     assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5))
     assert not assisted["fell"]
-    assert 1.05 <= assisted["speed_mps"] <= 1.25
-    # Per-stride means: the toe bounce after each push-off counts as a stride without assistance
-    # (experiments/exo_walk/README.md), so a full stance's 0.8 N m/kg shows as about half.
+    # Early onsets slow the walker (subjects 0-7 at p = 0.13: 0.98-1.16 m/s for 1.09-1.16
+    # unpowered, experiments/exo_walk); it keeps walking, a little slower than people would.
+    assert 0.95 <= assisted["speed_mps"] <= 1.25
     if p < 0.3:
-        # A long ON window: the pressure is full through late-stance dorsiflexion.
-        assert 0.35 <= assisted["exo_peak_torque_nm_per_kg"] <= 0.5
+        # A long ON window: the pressure is full through late-stance dorsiflexion, and the
+        # person's own peak moment drops (by 36-46% at p = 0.3 for subjects 0-7).
+        assert 0.7 <= assisted["exo_peak_torque_nm_per_kg"] <= 1.0
         assert (
             assisted["peak_ankle_moment_nm_per_kg"]
-            < unpowered_walk["peak_ankle_moment_nm_per_kg"] - 0.03
+            < unpowered_walk["peak_ankle_moment_nm_per_kg"] - 0.3
         )
     else:
         # Late onset: the muscle fills while the ankle already plantarflexes.
-        assert 0.1 <= assisted["exo_peak_torque_nm_per_kg"] <= 0.35
+        assert 0.2 <= assisted["exo_peak_torque_nm_per_kg"] <= 0.6
 
 
 def test_walk_is_deterministic() -> None:
