@@ -1,6 +1,6 @@
 """Force-plate gait events against the simulator's own contact changes (a validation tool).
 
-Used by `tests/sim/test_walk.py` (one minute) and `experiments/walk_benchmark` (ten minutes).
+Used by `tests/simulation/test_walk.py` (one minute) and `experiments/walk_benchmark` (ten minutes).
 """
 
 from dataclasses import dataclass

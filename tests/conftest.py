@@ -1,4 +1,8 @@
-"""Shared fixtures."""
+"""Shared fixtures.
+
+The tests of package `sim` live in `tests/simulation/`: a folder named `tests/sim` would shadow
+the package on the sys.path pytest builds (as a namespace package without its `__init__`).
+"""
 
 from pathlib import Path
 

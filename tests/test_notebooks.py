@@ -34,7 +34,7 @@ def test_notebook_runs(path, tmp_path):
         "BILO_NOTEBOOK_SUBJECTS": "3",
         "BILO_NOTEBOOK_MINUTES": "10",
         # The physics-free stand-in for the same subjects: the notebooks' sim default costs an
-        # SSCM day of physics per subject, which tests/sim covers.
+        # SSCM day of physics per subject, which tests/simulation covers.
         "BILO_NOTEBOOK_BACKEND": "surrogate",
         "MPLBACKEND": "Agg",
         "TMPDIR": str(tmp_path),

@@ -1,6 +1,6 @@
 """Measure the landscapes of subjects 0..N-1 and ship them in the package (sim/landscapes/).
 
-Run after any change to the physics (tests/sim/test_landscape.py says when they are stale):
+Run after any change to the physics (tests/simulation/test_landscape.py says when they are stale):
 
     python experiments/landscapes/ship.py                 # subjects 0-15, all cores
     python experiments/landscapes/ship.py --subjects 8 --table

@@ -21,7 +21,7 @@ from bilo.errors import RunError
 from bilo.hardware import protocol as proto
 from bilo.hardware.backend import RIG_LOG
 from bilo.hardware.emulator import FaultPlan
-from bilo.session import RunSpec, resume, run, start_setting
+from bilo.session import RunSpec, resume, run, safety_bounds, start_setting
 
 BILO = str(Path(sys.executable).with_name("bilo"))
 # Watchdogs on a scale that a sped-up emulator exercises in seconds of wall time.
@@ -96,8 +96,11 @@ def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp
     assert [r["evaluated"] for r in rows_hw] == [r["evaluated"] for r in rows_direct]
     assert hw["steps"] == direct["steps"] and hw["completed"]
     # The 200-subject analytic study's 95th percentile of |p_final - p_optimum| for one run is
-    # 0.158 (experiments/analytic_validation): one run is held to that bound.
-    assert abs(hw["p_final"] - direct["p_optimum"]) <= 0.16
+    # 0.158 (experiments/analytic_validation): one run is held to that bound, from the best
+    # setting it may reach (this subject's optimum, 0.13, lies below the safety bounds).
+    low, high = safety_bounds(RunSpec())
+    reachable = min(max(direct["p_optimum"], low), high)
+    assert abs(hw["p_final"] - reachable) <= 0.16
     assert emu.board_mode is proto.BoardMode.UNPOWERED
 
 

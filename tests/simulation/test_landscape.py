@@ -63,8 +63,11 @@ def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path
     assert 2.0 < first.unpowered_net_w_per_kg < 15.0
     assert first.standing_w_per_kg == pytest.approx(1.4)
     assert 1.0 < first.peak_ankle_moment_nm_per_kg < 2.2
-    # The device pulls at every onset (a worn, powered exoskeleton), and never pushes.
-    assert all(0.05 < t < 1.5 for t in first.exo_peak_torque_nm_per_kg)
+    # The device pulls at every onset before toe off (about 0.56 of the stride); at 0.58 its
+    # valve's window is empty.
+    torque = dict(zip(first.p, first.exo_peak_torque_nm_per_kg, strict=True))
+    assert all(0.05 < torque[p] < 1.5 for p in first.p if p < 0.5)
+    assert torque[0.58] == 0.0
     truth = first.truth()
     assert 0.13 <= truth.p_optimum <= 0.58
     best = float(truth.net_cost(np.array([truth.p_optimum]))[0])
