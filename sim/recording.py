@@ -32,7 +32,7 @@ from bilo.validation import check_range
 from sim.body import SIDES
 from sim.walker import Walker
 
-_FLUSH_TICKS = 1000
+_FLUSH_TICKS = 5000
 _NAN = float("nan")
 # The scalar entities in the order of a sampled row (after its time).
 _SCALARS = (
