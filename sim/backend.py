@@ -28,12 +28,10 @@ from bilo.backend import (
     Mode,
     Setting,
     SubjectInfo,
-    onset_of,
 )
-from bilo.backends.steady import MAPPED_RANGE
+from bilo.backends.steady import mapped_onset
 from bilo.breath import BreathSensor, BreathSettings, split_options
 from bilo.errors import ConfigError, RunError
-from bilo.validation import check_range
 from sim import landscape
 from sim.exo import ExoConfig
 from sim.landscape import Landscape
@@ -82,7 +80,7 @@ class SimBackend(Backend):
         return self._walker
 
     def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
-        p = None if setting is None else _onset(setting)
+        p = None if setting is None else mapped_onset(setting, "the sim backend")
         if mode is Mode.POWERED and p is None:
             raise ConfigError("a powered condition needs a setting with 'onset'")
         if self._sensor is None:
@@ -101,7 +99,7 @@ class SimBackend(Backend):
         return setting
 
     def apply(self, setting: Setting) -> Setting:
-        p = _onset(setting)
+        p = mapped_onset(setting, "the sim backend")
         if self._sensor is None:
             return self.set_mode(Mode.POWERED, setting) or setting
         self._power(self._walking(), p)
@@ -162,12 +160,6 @@ class SimBackend(Backend):
             )
         elapsed = walker.time - start
         return elapsed, (walker.metabolics.energy_j - energy) / elapsed / self._info.mass_kg
-
-
-def _onset(setting: Setting) -> float:
-    onset = onset_of(setting, "the sim backend")
-    lo, hi = MAPPED_RANGE
-    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
 
 
 def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) -> BreathSettings:

@@ -67,8 +67,12 @@ class SteadyStateBackend(Backend):
         return self._sensor.breathe(self._steady)
 
     def _onset(self, setting: Setting) -> float:
-        onset = onset_of(setting, f"the {self._name} backend")
-        # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating
-        # point.
-        lo, hi = MAPPED_RANGE
-        return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
+        return mapped_onset(setting, f"the {self._name} backend")
+
+
+def mapped_onset(setting: Setting, who: str) -> float:
+    """The onset of a one-parameter setting, checked to lie in the mapped range."""
+    onset = onset_of(setting, who)
+    # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating point.
+    lo, hi = MAPPED_RANGE
+    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
