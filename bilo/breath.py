@@ -20,7 +20,7 @@ import numpy as np
 from bilo.backend import Breath
 from bilo.errors import ConfigError
 from bilo.sensor import step
-from bilo.validation import check_range
+from bilo.validation import check_range, split_known
 
 NOISE_KINDS = ("gaussian", "student-t")
 #: The fields of `BreathSettings` a user may set as backend options (`--backend-opt`); tau and
@@ -142,10 +142,4 @@ def split_options(
 
     Raises `ConfigError` naming any option that is neither.
     """
-    unknown = sorted(set(options) - set(OPTIONS) - set(own))
-    if unknown:
-        known = sorted(OPTIONS + own)
-        raise ConfigError(f"unknown {backend} option(s) {unknown} (known: {known})")
-    breathing = {k: v for k, v in options.items() if k in OPTIONS}
-    rest = {k: v for k, v in options.items() if k in own}
-    return breathing, rest
+    return split_known(options, OPTIONS, own, f"{backend} option")

@@ -5,6 +5,8 @@ Each raises `ConfigError` with the field's name and the allowed range, so that a
 """
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 from bilo.errors import ConfigError
 
@@ -49,3 +51,20 @@ def _describe(low: float | None, high: float | None, low_open: bool, high_open: 
     lo = "-inf" if low is None else f"{low:g}"
     hi = "inf" if high is None else f"{high:g}"
     return f"{left}{lo}, {hi}{right}"
+
+
+def split_known(
+    options: Mapping[str, Any], first: tuple[str, ...], second: tuple[str, ...], what: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """`options` split into those named in `first` and those in `second`.
+
+    Raises `ConfigError` naming any other option and every known one, e.g. ``unknown sim
+    option(s) ['speed'] (known: [...])`` for `what` = ``"sim option"``.
+    """
+    unknown = sorted(set(options) - set(first) - set(second))
+    if unknown:
+        raise ConfigError(f"unknown {what}(s) {unknown} (known: {sorted(first + second)})")
+    return (
+        {k: v for k, v in options.items() if k in first},
+        {k: v for k, v in options.items() if k in second},
+    )

@@ -23,7 +23,7 @@ from bilo.errors import ConfigError
 from bilo.fit import fit_polynomial
 from bilo.optimizers.base import Optimizer, OptimizerRequest, StateValue, as_setting
 from bilo.sensor import FloatArray
-from bilo.validation import check_int, check_range
+from bilo.validation import check_int, check_range, split_known
 
 #: Search bounds per shaping parameter when a run gives none: the seed's safety bounds on the
 #: onset (Koller et al. 2016, Sec. IV-C).
@@ -84,15 +84,7 @@ def split_options(
     options: Mapping[str, Any], own: tuple[str, ...], method: str
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """(the method's own options, the bounds options p_min/p_max); unknown names are an error."""
-    bounds = ("p_min", "p_max")
-    unknown = sorted(set(options) - set(own) - set(bounds))
-    if unknown:
-        known = sorted(own + bounds)
-        raise ConfigError(f"unknown {method} setting(s) {unknown} (known: {known})")
-    return (
-        {k: v for k, v in options.items() if k in own},
-        {k: v for k, v in options.items() if k in bounds},
-    )
+    return split_known(options, own, ("p_min", "p_max"), f"{method} setting")
 
 
 class WindowedOptimizer(Optimizer):
