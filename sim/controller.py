@@ -3,11 +3,14 @@
 Per leg, the phase is :math:`S = (t - t_{HS}) / \\bar T`, the time since that leg's last heel
 strike over the moving average :math:`\\bar T` of its last five stride times (a 5-tap FIR), all
 from the force plates' gait events. The valve is ON while :math:`p \\le S` and until that leg's
-toe off, OFF otherwise. Until a leg has a stride time (its first two heel strikes), its valve
-stays OFF; with fewer than five stride times, the average is over those there are.
+toe off, OFF otherwise. A second shaping parameter, the actuation end :math:`e`, can end the
+actuation earlier: ON while :math:`p \\le S < e`, and never after toe off (no `end`, as on
+the seed's device: until toe off; :math:`e \\le p`: never ON). Until a leg has a stride time
+(its first two heel strikes), its valve stays OFF; with fewer than five stride times, the
+average is over those there are.
 
-A pure state machine fed with gait events and time: no physics, no clock of its own. `p` may
-change at any time; the new value applies from the next call to `valves`.
+A pure state machine fed with gait events and time: no physics, no clock of its own. `p` and
+`end` may change at any time; the new values apply from the next call to `valves`.
 """
 
 from collections import deque
@@ -56,10 +59,11 @@ class _Leg:
 
 
 class PhaseThresholdController:
-    """Valve commands of both legs from gait events, time and the onset `p`."""
+    """Valve commands of both legs from gait events, time, the onset `p` and the end `end`."""
 
-    def __init__(self, p: float) -> None:
+    def __init__(self, p: float, end: float | None = None) -> None:
         self.p = p
+        self.end = end
         self._legs = {side: _Leg() for side in SIDES}
 
     @property
@@ -69,6 +73,15 @@ class PhaseThresholdController:
     @p.setter
     def p(self, value: float) -> None:
         self._p = check_range("p", value, 0.0, 1.0)
+
+    @property
+    def end(self) -> float | None:
+        """The phase at which actuation ends (None: at toe off)."""
+        return self._end
+
+    @end.setter
+    def end(self, value: float | None) -> None:
+        self._end = None if value is None else check_range("end", value, 0.0, 2.0)
 
     def events(self, events: Iterable[Event]) -> None:
         """Take the force plates' new events, in time order."""
@@ -88,7 +101,8 @@ class PhaseThresholdController:
         """Whether leg `side`'s valve is ON at `time`."""
         leg = self._legs[side]
         s = leg.phase(time)
-        return s is not None and not leg.toed_off and s >= self._p
+        end = self._end
+        return s is not None and not leg.toed_off and s >= self._p and (end is None or s < end)
 
     def valves(self, time: float) -> tuple[bool, bool]:
         """Both valves (right, left) at `time`."""

@@ -11,7 +11,8 @@ only pulls) carries that line through the tick's physics steps: the muscle stays
 length-dependent spring inside the integrator rather than a force held for a whole tick.
 
 Modes: "unpowered" (worn, 150 kPa, valve never ON) and "powered" (valve ON from p <= S until the
-leg's toe off). No device at all is `Walker(exo=None)`.
+leg's toe off, or until S reaches the actuation end if one is set). No device at all is
+`Walker(exo=None)`.
 
 Two sizing rules, both per subject and fixed when the walker is built:
 
@@ -150,14 +151,18 @@ class Exoskeleton:
         rest = self.muscle.rest_length_m if rest_m is None else rest_m
         return 1.0 - (path_m - self.strap_m) / rest
 
-    def set_mode(self, mode: DeviceMode, p: float | None = None) -> None:
-        """Switch to "unpowered" (p must be None) or "powered" at onset `p`."""
+    def set_mode(self, mode: DeviceMode, p: float | None = None, end: float | None = None) -> None:
+        """Switch to "unpowered" (p must be None) or "powered" at onset `p`, ending at `end`
+        (None: at toe off)."""
         if mode not in ("unpowered", "powered"):
             raise ConfigError(f"device mode must be unpowered or powered (got {mode!r})")
         if (mode == "powered") != (p is not None):
             raise ConfigError("p is given exactly when the device is powered")
+        if p is None and end is not None:
+            raise ConfigError("an actuation end needs a powered device")
         if p is not None:
             self.controller.p = p
+            self.controller.end = end
         self.mode = mode
 
     def events(self, events: Iterable[Event]) -> None:

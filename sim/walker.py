@@ -131,17 +131,14 @@ class Walker:
         """Device torque at (right, left) ankle, N m, plantarflexion negative."""
         return self.device.torque if self.device is not None else (0.0, 0.0)
 
-    def set_device(self, mode: DeviceMode, p: float | None = None) -> None:
-        """Run the worn device "unpowered" (150 kPa, never ON) or "powered" at onset `p`."""
+    def set_device(
+        self, mode: DeviceMode, p: float | None = None, end: float | None = None
+    ) -> None:
+        """Run the worn device "unpowered" (150 kPa, never ON) or "powered" at onset `p`, its
+        actuation ending at phase `end` or at toe off (None); taken at the next control tick."""
         if self.device is None:
             raise ConfigError("the walker wears no exoskeleton (built with exo=None)")
-        self.device.set_mode(mode, p)
-
-    def set_onset(self, p: float) -> None:
-        """A new onset for the powered device, taken at the next control tick."""
-        if self.device is None or self.device.mode != "powered":
-            raise ConfigError("set_onset needs a powered device (set_device('powered', p))")
-        self.device.controller.p = p
+        self.device.set_mode(mode, p, end)
 
     # -- stepping ---------------------------------------------------------------------------
     def _start_pose(self) -> None:

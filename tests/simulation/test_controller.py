@@ -55,3 +55,25 @@ def test_legs_are_independent_and_p_changes_at_once():
 def test_p_outside_0_1_is_refused():
     with pytest.raises(ValueError, match=r"p must be in \[0, 1\]"):
         PhaseThresholdController(p=1.2)
+
+
+def test_an_actuation_end_closes_the_valve_before_toe_off():
+    c = PhaseThresholdController(p=0.2, end=0.45)
+    c.events([hs(0.0), hs(1.0)])
+    # Stride 1.0 s: ON for 0.2 <= S < 0.45, then OFF although the foot has not left the ground.
+    assert [c.valve("r", t) for t in (1.19, 1.21, 1.44, 1.451, 1.55)] == [
+        False,
+        True,
+        True,
+        False,
+        False,
+    ]
+    c.end = 0.7  # after this stride's toe off at S = 0.62: toe off ends it, as without an end
+    assert c.valve("r", 1.61)
+    c.events([to(1.62)])
+    assert not c.valve("r", 1.65)
+    c.end = 0.15  # ends before it begins: never ON
+    c.events([hs(2.0)])
+    assert not any(c.valve("r", 2.0 + k / 100) for k in range(100))
+    with pytest.raises(ValueError, match=r"end must be in \[0, 2\]"):
+        c.end = -0.1

@@ -130,15 +130,15 @@ def test_joint_torques_are_the_persons_own(short_walk: dict) -> None:
 
 def test_onset_changes_at_the_next_tick_and_bad_modes_are_refused() -> None:
     walker = Walker(subject(1), exo=ExoConfig())
-    with pytest.raises(ConfigError, match="powered"):
-        walker.set_onset(0.3)
+    with pytest.raises(ConfigError, match="actuation end needs a powered"):
+        walker.set_device("unpowered", end=0.4)
     with pytest.raises(ValueError, match=r"p must be in \[0, 1\]"):
         walker.set_device("powered", p=1.5)
     with pytest.raises(ConfigError, match="p is given exactly"):
         walker.set_device("unpowered", p=0.3)
-    walker.set_device("powered", p=0.2)
-    walker.set_onset(0.45)
-    assert walker.device.controller.p == 0.45
+    walker.set_device("powered", p=0.2, end=0.5)
+    walker.set_device("powered", p=0.45)
+    assert walker.device.controller.p == 0.45 and walker.device.controller.end is None
     with pytest.raises(ConfigError, match="no exoskeleton"):
         Walker(subject(1)).set_device("unpowered")
 
