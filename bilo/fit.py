@@ -14,6 +14,10 @@ linear model, against :math:`q = 0`, the constant one). The predicted breaths fo
 
 :math:`a_i = h_i / \tau`. Each column is eq. 1 driven by one basis input, so the matrix is built
 with the sensor model itself. :math:`\theta^* = A^+ \hat y` (least squares).
+
+With several parameters (settings :math:`p_i \in \mathbb{R}^d`) the linear model is
+:math:`\bar x = \lambda_0 + \sum_{j=1}^{d} \lambda_j p_{i,j}`: one column per parameter,
+each eq. 1 driven by that parameter's values, and :math:`\lambda_{1..d}` is the gradient.
 """
 
 from dataclasses import dataclass
@@ -26,13 +30,25 @@ from bilo.sensor import FloatArray, propagate
 
 
 def design_matrix(h_s: ArrayLike, p: ArrayLike, tau_s: float, order: int) -> FloatArray:
-    """The matrix :math:`A` (n x (order + 2)) of eqs. 4-8 for breaths with settings `p`."""
+    """The matrix :math:`A` of eqs. 4-8 for breaths with settings `p`.
+
+    `p` of shape (n,): one parameter, a polynomial of order `order`, n x (order + 2). `p` of
+    shape (n, d): d parameters, the constant (order 0, n x 2) or the linear model (order 1,
+    n x (d + 2)).
+    """
     if order < 0:
         raise ConfigError(f"order must be >= 0 (got {order})")
     p = np.asarray(p, dtype=float)
-    n = p.size
+    n = p.shape[0]
     columns = [propagate(np.zeros(n), h_s, tau_s, y1=1.0)]
-    columns += [propagate(p**j, h_s, tau_s, y1=0.0) for j in range(order + 1)]
+    if p.ndim == 1:
+        columns += [propagate(p**j, h_s, tau_s, y1=0.0) for j in range(order + 1)]
+    else:
+        if order > 1:
+            raise ConfigError(f"with several parameters the order is 0 or 1 (got {order})")
+        columns.append(propagate(np.ones(n), h_s, tau_s, y1=0.0))
+        if order == 1:
+            columns += [propagate(p[:, j], h_s, tau_s, y1=0.0) for j in range(p.shape[1])]
     return np.column_stack(columns)
 
 
@@ -60,12 +76,14 @@ class Fit:
         return self.theta[1:]
 
     @property
-    def order(self) -> int:
-        return int(self.theta.size - 2)
+    def model_size(self) -> int:
+        """The number m of lambda coefficients (for the AIC)."""
+        return int(self.theta.size - 1)
 
 
 def fit_polynomial(h_s: ArrayLike, p: ArrayLike, y: ArrayLike, tau_s: float, order: int) -> Fit:
-    """Fit the order-`order` model through the sensor dynamics to measured breaths `y`."""
+    """Fit the order-`order` model through the sensor dynamics to measured breaths `y`
+    (`p` of shape (n,) or (n, d), as for `design_matrix`)."""
     y = np.asarray(y, dtype=float)
     a_matrix = design_matrix(h_s, p, tau_s, order)
     if y.shape != (a_matrix.shape[0],):

@@ -1,7 +1,9 @@
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from bilo.errors import ConfigError
 from bilo.fit import design_matrix, fit_polynomial
 from bilo.sensor import propagate
 
@@ -47,5 +49,22 @@ def test_quadratic_model_recovers_a_quadratic():
     p = np.repeat([0.2, 0.3, 0.4, 0.5, 0.3], 30)
     y = propagate(3.0 - 2.0 * p + 4.0 * p**2, h, 45.0, 5.0)
     fit = fit_polynomial(h, p, y, 45.0, order=2)
-    assert fit.order == 2
+    assert fit.model_size == 3
     np.testing.assert_allclose(fit.coefficients, [3.0, -2.0, 4.0], atol=1e-6)
+
+
+def test_linear_model_in_two_parameters_recovers_the_gradient():
+    rng = np.random.default_rng(2)
+    h = rng.uniform(2.0, 5.0, 150)
+    # The coordinate-wise exploration of the seed's method in two parameters.
+    blocks = [(0.22, 0.5), (0.3, 0.42), (0.3, 0.5), (0.3, 0.58), (0.38, 0.5)]
+    p = np.repeat(np.array(blocks), 30, axis=0)
+    y = propagate(4.0 + 1.5 * p[:, 0] - 2.5 * p[:, 1], h, 45.0, 6.0)
+    fit = fit_polynomial(h, p, y, 45.0, order=1)
+    assert fit.model_size == 3
+    np.testing.assert_allclose(fit.theta, [6.0, 4.0, 1.5, -2.5], atol=1e-7)
+    # The constant model of the same breaths is the column pair (y1, 1) of the linear one.
+    a0, a1 = design_matrix(h, p, 45.0, 0), design_matrix(h, p, 45.0, 1)
+    np.testing.assert_array_equal(a0, a1[:, :2])
+    with pytest.raises(ConfigError, match="order is 0 or 1"):
+        design_matrix(h, p, 45.0, 2)

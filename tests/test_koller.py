@@ -7,6 +7,7 @@ from bilo.optimizers.koller import (
     KollerOptimizer,
     KollerSettings,
     create,
+    exploration_block,
     exploration_sign,
     step_size,
     window_end,
@@ -115,8 +116,26 @@ def test_settings_reject_out_of_range_values():
 def test_factory_passes_tau_and_options():
     opt = create(OptimizerRequest(("onset",), (0.3,), tau_s=51.0, options={"c": 0.05}))
     assert opt.settings.tau_s == 51.0 and opt.settings.c == 0.05
-    with pytest.raises(ConfigError, match="one parameter"):
+    with pytest.raises(ConfigError, match=r"end start must be in \[0.38, 0.57\]"):
         create(OptimizerRequest(("onset", "end"), (0.3, 0.6), tau_s=51.0))
+    with pytest.raises(ConfigError, match="no bounds known for parameter 'stiffness'"):
+        create(OptimizerRequest(("onset", "stiffness"), (0.3, 0.6), tau_s=51.0))
+    two = create(OptimizerRequest(("onset", "end"), (0.3, 0.5), tau_s=51.0))
+    # 30 breaths in each of the 2d + 1 blocks, as the seed's thirds of 90 in one parameter.
+    assert two.settings.n1 == 150 and two.n_next == 150
+    assert "lambda_1_end" in two.decision_keys and "lambda_1" not in two.decision_keys
+
+
+def test_exploration_in_two_parameters_one_at_a_time_mirrored():
+    # f = 0, window (0, 150]: onset down, end down, centre, end up, onset up, 30 breaths each.
+    blocks = [exploration_block(i, 0, 0, 150, 2) for i in range(1, 151)]
+    expected = [(0, -1), (1, -1), (0, 0), (1, 1), (0, 1)]
+    assert blocks == [b for b in expected for _ in range(30)]
+    # f = 1, window (150, 375]: the reverse order, 45 breaths each.
+    blocks = [exploration_block(i, 1, 150, 375, 2) for i in range(151, 376)]
+    assert blocks == [b for b in reversed(expected) for _ in range(45)]
+    opt = KollerOptimizer(KollerSettings(n1=150), (0.3, 0.45), ("onset", "end"))
+    np.testing.assert_allclose(opt.ask(), [0.22, 0.45])
 
 
 def test_state_is_flat_and_readable():

@@ -77,6 +77,23 @@ def test_windowed_methods_find_a_two_dimensional_minimum(name):
     assert optimizer.steps >= 1
 
 
+@pytest.mark.parametrize("name", ["koller", "felt"])
+def test_gradient_methods_descend_a_two_dimensional_bowl(name):
+    """Onset and end, a bowl at (0.3, 0.5) from (0.45, 0.40), little noise: the seed's method
+    and Felt's, exploring one parameter at a time, end near its bottom."""
+
+    def cost(x):
+        return 4.0 + 20.0 * (x[0] - 0.3) ** 2 + 20.0 * (x[1] - 0.5) ** 2
+
+    factory = plugins.load(plugins.OPTIMIZERS, name)
+    optimizer = factory(OptimizerRequest(("onset", "end"), (0.45, 0.40), 45.0))
+    asked = _drive(optimizer, cost, 2400, noise=0.02)
+    # Exploration stays within c = 0.08 of the bounds [0.21, 0.50] x [0.38, 0.57].
+    assert asked[:, 0].min() >= 0.13 - 1e-9 and asked[:, 1].max() <= 0.65 + 1e-9
+    assert optimizer.steps >= 1
+    assert np.linalg.norm(optimizer.recommendation - [0.3, 0.5]) < 0.04
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_same_seed_same_choices(name):
     def choices(seed):

@@ -7,8 +7,8 @@ A loop drives any optimizer against any backend the same way, breath by breath::
     breath = backend.next_breath()
     optimizer.tell(setting, breath.h_s, breath.y)
 
-Settings are vectors, one element per shaping parameter named in `parameters` (today only the
-actuation onset ``"onset"``), so multi-parameter methods fit the same interface.
+Settings are vectors, one element per shaping parameter named in `parameters` (the actuation
+onset ``"onset"`` and end ``"end"``, `bilo.parameters`), in the order of `parameters`.
 """
 
 from abc import ABC, abstractmethod
@@ -84,6 +84,6 @@ class Optimizer(ABC):
         return 0
 
 
-def as_setting(values: FloatArray | float) -> FloatArray:
+def as_setting(values: FloatArray | float | tuple[float, ...]) -> FloatArray:
     """A setting as a 1-D float array."""
     return np.atleast_1d(np.asarray(values, dtype=float))

@@ -12,7 +12,7 @@ the two comparable on the same subjects: the difference is the confidence test a
 
 from bilo.errors import ConfigError
 from bilo.optimizers.base import OptimizerRequest
-from bilo.optimizers.koller import KollerOptimizer, KollerSettings
+from bilo.optimizers.koller import KollerOptimizer, settings_for
 
 
 class FeltOptimizer(KollerOptimizer):
@@ -26,13 +26,6 @@ class FeltOptimizer(KollerOptimizer):
 
 def create(request: OptimizerRequest) -> FeltOptimizer:
     """Entry point of group ``bilo.optimizers``; options are `KollerSettings` fields."""
-    if len(request.parameters) != 1:
-        raise ConfigError(
-            f"felt optimizes one parameter (got {len(request.parameters)}: {request.parameters})"
-        )
     if "delta" in request.options:
         raise ConfigError("felt's windows do not grow: delta is not an option")
-    settings = KollerSettings.from_options(
-        {"tau_s": request.tau_s, "delta": 0.0, **request.options}
-    )
-    return FeltOptimizer(settings, p_start=request.start[0], parameter=request.parameters[0])
+    return FeltOptimizer(settings_for(request, delta=0.0), request.start, request.parameters)

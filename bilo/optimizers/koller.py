@@ -12,6 +12,16 @@ tries again.
 Units: :math:`p` is a fraction of the stride and :math:`\lambda_1` is in W/kg per unit
 :math:`p`, so the seed's garbled Table I entry "500 per percent of stride" is read as
 :math:`\alpha_0 = 0.05\ (\mathrm{W\,kg^{-1}})^{-1}` (`../shared/spec/algorithm.md` Sec. 5).
+
+Several parameters (our extension; the seed optimizes one). The exploration perturbs one
+parameter at a time by :math:`\pm c`: each window is split into :math:`2d + 1` equal blocks,
+:math:`p_k - c e_1, \dots, p_k - c e_d, p_k, p_k + c e_d, \dots, p_k + c e_1`, which for
+:math:`d = 1` is eq. 2's thirds; a re-evaluation runs the blocks in the reverse order, as eq. 2
+does. The linear model has one slope per parameter (`bilo.fit`), its Akaike test counts
+:math:`m = d + 1` coefficients, and the step is along the whole gradient, each parameter
+clipped to its own bounds. So that each block keeps the seed's 30 breaths, the first window
+is :math:`n_1 = 30 (2d + 1)` breaths unless `n1` is given. All the shaping parameters
+(`bilo.parameters`) are phases of the stride, so one step gain serves them all.
 """
 
 import math
@@ -47,6 +57,8 @@ class KollerSettings:
         w_thresh: Akaike weight of the linear model needed to take a step; not readable in the
             seed (its Fig. 7 passes 0.91 and fails 0.50), 0.9 by default.
         p_min, p_max: the hardware safety bounds on p_k.
+        end_min, end_max: the bounds on the actuation end when it is optimized (our choice:
+            with c = 0.08 its exploration spans the end's whole range [0.30, 0.65]).
         tau_s: the metabolic time constant used in the sensor model; the seed used each subject's
             tau from the SSCM day, 42 s is the literature default.
     """
@@ -61,6 +73,8 @@ class KollerSettings:
     w_thresh: float = 0.9
     p_min: float = 0.21
     p_max: float = 0.50
+    end_min: float = 0.38
+    end_max: float = 0.57
     tau_s: float = 42.0
 
     def __post_init__(self) -> None:
@@ -82,7 +96,20 @@ class KollerSettings:
                 f"c must keep p_min - c and p_max + c within the board's [{low}, {high}] "
                 f"(got c={self.c} with bounds [{self.p_min}, {self.p_max}])"
             )
+        check_range("end_min", self.end_min, *BOARD_RANGE)
+        check_range("end_max", self.end_max, *BOARD_RANGE)
+        if self.end_min >= self.end_max:
+            raise ConfigError(f"end_min must be < end_max (got {self.end_min} >= {self.end_max})")
         check_range("tau_s", self.tau_s, 0, None, low_open=True)
+
+    def bounds(self, parameters: tuple[str, ...]) -> tuple[FloatArray, FloatArray]:
+        """(low, high) bounds on p_k for `parameters`."""
+        own = {"onset": (self.p_min, self.p_max), "end": (self.end_min, self.end_max)}
+        unknown = [n for n in parameters if n not in own]
+        if unknown:
+            raise ConfigError(f"no bounds known for parameter {unknown[0]!r}")
+        low, high = zip(*(own[n] for n in parameters), strict=True)
+        return np.array(low), np.array(high)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> "KollerSettings":
@@ -94,18 +121,29 @@ class KollerSettings:
         return cls(**{**asdict(cls()), **options})
 
 
+def exploration_block(i: int, f: int, n_f: int, n_next: int, d: int) -> tuple[int, int]:
+    """(parameter index, sign) of breath `i` of the window (n_f, n_next] in `d` parameters.
+
+    The window's 2d + 1 blocks (module docstring); the centre block is (0, 0). For d = 1 the
+    sign is eq. 2's `exploration_sign`.
+    """
+    blocks = 2 * d + 1
+    length = n_next - n_f
+    b = (blocks * (i - n_f) + length - 1) // length - 1
+    if f % 2:
+        b = blocks - 1 - b
+    if b == d:
+        return 0, 0
+    return (b, -1) if b < d else (blocks - 1 - b, 1)
+
+
 def exploration_sign(i: int, f: int, n_f: int, n_next: int) -> int:
     """Eq. 2: -1, 0 or +1 for breath `i` of the window (n_f, n_next] after `f` failed tests.
 
     A fresh evaluation (f = 0) runs below, at and above p_k in thirds; each re-evaluation runs in
     the reverse order of the previous one.
     """
-    flip = -1 if f % 2 else 1
-    if 3 * i <= n_next + 2 * n_f:
-        return -flip
-    if 3 * i > 2 * n_next + n_f:
-        return flip
-    return 0
+    return exploration_block(i, f, n_f, n_next, 1)[1]
 
 
 def window_end(n1: int, delta: float, f: int, n_f: int) -> int:
@@ -119,31 +157,62 @@ def step_size(k: int, alpha0: float, a0: float, gamma: float) -> float:
 
 
 def linear_model_weight(fit0: Fit, fit1: Fit) -> float:
-    """Eqs. 10-11 with R = 2: the Akaike weight w_1 of the linear against the constant model."""
-    weights = akaike_weights([aic(fit0.sse, fit0.n, m=1), aic(fit1.sse, fit1.n, m=2)])
+    """Eqs. 10-11 with R = 2: the Akaike weight w_1 of the linear against the constant model
+    (m = 1 and m = 2 in one parameter, m = d + 1 for the linear model in d)."""
+    weights = akaike_weights(
+        [aic(fit0.sse, fit0.n, m=fit0.model_size), aic(fit1.sse, fit1.n, m=fit1.model_size)]
+    )
     return float(weights[1])
 
 
 class KollerOptimizer(Optimizer):
-    """The seed's method as a breath-level ask/tell object (one parameter, the onset p)."""
+    """The seed's method as a breath-level ask/tell object (the onset p, or several parameters:
+    see the module docstring)."""
 
     name = "koller"
-    decision_keys = ("w_1", "lambda_0", "lambda_1", "y_bar_1", "window_breaths", "passed", "alpha")
+    decision_keys: tuple[str, ...] = (
+        "w_1",
+        "lambda_0",
+        "lambda_1",
+        "y_bar_1",
+        "window_breaths",
+        "passed",
+        "alpha",
+    )
 
-    def __init__(self, settings: KollerSettings, p_start: float, parameter: str = "onset") -> None:
-        check_range("p_start", p_start, settings.p_min, settings.p_max)
+    def __init__(
+        self,
+        settings: KollerSettings,
+        p_start: float | tuple[float, ...],
+        parameters: tuple[str, ...] = ("onset",),
+    ) -> None:
         self.settings = settings
-        self.parameters = (parameter,)
+        self.parameters = parameters
+        self._low, self._high = settings.bounds(parameters)
+        start = as_setting(p_start)
+        if start.size != len(parameters):
+            raise ConfigError(f"p_start {tuple(start)} for parameters {parameters}")
+        for name, value, lo, hi in zip(parameters, start, self._low, self._high, strict=True):
+            check_range("p_start" if name == "onset" else f"{name} start", value, lo, hi)
+        if len(parameters) > 1:
+            slopes = tuple(f"lambda_1_{name}" for name in parameters)
+            self.decision_keys = ("w_1", "lambda_0", *slopes, "y_bar_1", "window_breaths", "passed")
+            self.decision_keys += ("alpha",)
         self.k = 1
         self.f = 0
         self.n_f = 0
         self.n_next = window_end(settings.n1, settings.delta, 0, 0)
-        self.p_k = float(p_start)
+        self._p_k = start.copy()
         self.last_fit: Fit | None = None
         self.w1: float | None = None
         self._h: list[float] = []
-        self._p: list[float] = []
+        self._p: list[FloatArray] = []
         self._y: list[float] = []
+
+    @property
+    def p_k(self) -> float:
+        """The current onset (the seed's p_k): the first parameter."""
+        return float(self._p_k[0])
 
     @property
     def i(self) -> int:
@@ -152,15 +221,18 @@ class KollerOptimizer(Optimizer):
 
     @property
     def recommendation(self) -> FloatArray:
-        return as_setting(self.p_k)
+        return self._p_k.copy()
 
     @property
     def steps(self) -> int:
         return self.k - 1
 
     def ask(self) -> FloatArray:
-        sign = exploration_sign(self.i + 1, self.f, self.n_f, self.n_next)
-        return as_setting(self.p_k + sign * self.settings.c)
+        d = len(self.parameters)
+        j, sign = exploration_block(self.i + 1, self.f, self.n_f, self.n_next, d)
+        setting = self._p_k.copy()
+        setting[j] += sign * self.settings.c
+        return setting
 
     def interrupted(self) -> None:
         """Start a fresh evaluation about the same p_k (same k, f = 0, first window)."""
@@ -176,7 +248,7 @@ class KollerOptimizer(Optimizer):
 
     def tell(self, setting: FloatArray, h_s: float, y: float) -> dict[str, StateValue] | None:
         self._h.append(float(h_s))
-        self._p.append(float(as_setting(setting)[0]))
+        self._p.append(as_setting(setting))
         self._y.append(float(y))
         if self.i < self.n_next:
             return None
@@ -184,15 +256,23 @@ class KollerOptimizer(Optimizer):
 
     def _evaluate(self) -> dict[str, StateValue]:
         s = self.settings
-        fit0 = fit_polynomial(self._h, self._p, self._y, s.tau_s, order=0)
-        fit1 = fit_polynomial(self._h, self._p, self._y, s.tau_s, order=1)
+        p = np.array(self._p)
+        # One parameter: the seed's polynomial fit in p; several: one column per parameter.
+        settings = p[:, 0] if len(self.parameters) == 1 else p
+        fit0 = fit_polynomial(self._h, settings, self._y, s.tau_s, order=0)
+        fit1 = fit_polynomial(self._h, settings, self._y, s.tau_s, order=1)
         self.last_fit = fit1
         self.w1 = linear_model_weight(fit0, fit1)
-        gradient = float(fit1.coefficients[1])
+        gradient = fit1.coefficients[1:]
+        slopes = (
+            {"lambda_1": float(gradient[0])}
+            if len(self.parameters) == 1
+            else {f"lambda_1_{n}": float(g) for n, g in zip(self.parameters, gradient, strict=True)}
+        )
         decision: dict[str, StateValue] = {
             "w_1": self.w1,
             "lambda_0": float(fit1.coefficients[0]),
-            "lambda_1": gradient,
+            **slopes,
             "y_bar_1": fit1.y1,
             "window_breaths": self.i,
             "passed": self._confident(self.w1),
@@ -200,7 +280,7 @@ class KollerOptimizer(Optimizer):
         }
         if decision["passed"]:
             alpha = step_size(self.k, s.alpha0, s.a0, s.gamma)
-            self.p_k = float(np.clip(self.p_k - alpha * gradient, s.p_min, s.p_max))
+            self._p_k = np.clip(self._p_k - alpha * gradient, self._low, self._high)
             self.k += 1
             self.f = 0
             self.n_f = 0
@@ -217,8 +297,10 @@ class KollerOptimizer(Optimizer):
         return w1 > self.settings.w_thresh
 
     def state(self) -> dict[str, StateValue]:
+        # The loop records p_k itself, as a list with several parameters.
+        own: dict[str, StateValue] = {"p_k": self.p_k} if len(self.parameters) == 1 else {}
         return {
-            "p_k": self.p_k,
+            **own,
             "k": self.k,
             "f": self.f,
             "n_f": self.n_f,
@@ -242,11 +324,15 @@ def window_estimate(
     return estimate
 
 
+def settings_for(request: OptimizerRequest, **defaults: Any) -> KollerSettings:
+    """The request's settings: its options over `defaults`, the tau it gives, and the first
+    window's length for its number of parameters (module docstring) unless `n1` is given."""
+    n1 = 30 * (2 * len(request.parameters) + 1)
+    return KollerSettings.from_options(
+        {"tau_s": request.tau_s, "n1": n1, **defaults, **request.options}
+    )
+
+
 def create(request: OptimizerRequest) -> KollerOptimizer:
     """Entry point of group ``bilo.optimizers``: the seed's optimizer for a run."""
-    if len(request.parameters) != 1:
-        raise ConfigError(
-            f"koller optimizes one parameter (got {len(request.parameters)}: {request.parameters})"
-        )
-    settings = KollerSettings.from_options({"tau_s": request.tau_s, **request.options})
-    return KollerOptimizer(settings, p_start=request.start[0], parameter=request.parameters[0])
+    return KollerOptimizer(settings_for(request), request.start, request.parameters)
