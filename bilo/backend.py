@@ -13,8 +13,10 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bilo.errors import ConfigError
+from bilo.parameters import CATALOGUE
 from bilo.sensor import FloatArray
 
 
@@ -59,46 +61,118 @@ class GroundTruth:
     """What only a simulation knows about its subject: the noise-free steady-state costs.
 
     Attributes:
-        net_cost: steady-state net cost (W/kg, standing subtracted) of powered walking at onset p.
+        net_cost: steady-state net cost (W/kg, standing subtracted) of powered walking. With one
+            parameter it takes an array of onsets; with several, an array of settings of shape
+            (n, len(parameters)), values in the order of `parameters`.
         standing_w_per_kg: gross standing cost.
         unpowered_net_w_per_kg: net cost of walking in the unpowered device.
-        p_optimum: the minimiser of `net_cost` on the mapped range [0.13, 0.58].
+        p_optimum: the onset of the minimiser of `net_cost` on the parameters' ranges.
+        parameters: the parameters `net_cost` is a function of (`bilo.parameters`).
+        optimum: the whole minimiser, one value per parameter (empty: ``(p_optimum,)``).
     """
 
     net_cost: Callable[[FloatArray], FloatArray]
     standing_w_per_kg: float
     unpowered_net_w_per_kg: float
     p_optimum: float
+    parameters: tuple[str, ...] = ("onset",)
+    optimum: tuple[float, ...] = ()
 
-    def gross(self, mode: Mode, p: float | None = None) -> float:
-        """Steady-state gross cost of a condition."""
+    def __post_init__(self) -> None:
+        if not self.optimum:
+            object.__setattr__(self, "optimum", (self.p_optimum,))
+        if len(self.optimum) != len(self.parameters):
+            raise ValueError(f"optimum {self.optimum} for parameters {self.parameters}")
+
+    def cost(self, settings: ArrayLike) -> FloatArray:
+        """Net cost of settings: one per row (or, with one parameter, one per element)."""
+        u = np.asarray(settings, dtype=float)
+        if len(self.parameters) == 1:
+            return np.asarray(self.net_cost(u.reshape(-1)), dtype=float)
+        return np.asarray(self.net_cost(u.reshape(-1, len(self.parameters))), dtype=float)
+
+    def gross(self, mode: Mode, p: float | ArrayLike | None = None) -> float:
+        """Steady-state gross cost of a condition (`p`: the powered setting's values)."""
         if mode is Mode.STANDING:
             return self.standing_w_per_kg
         if mode is Mode.UNPOWERED:
             return self.standing_w_per_kg + self.unpowered_net_w_per_kg
         if p is None:
             raise ValueError("a powered condition needs a setting p")
-        return self.standing_w_per_kg + float(self.net_cost(np.array([p]))[0])
+        return self.standing_w_per_kg + float(self.cost(p)[0])
 
-    def to_json(self, low: float = 0.13, high: float = 0.58, step: float = 0.005) -> dict[str, Any]:
-        """The ground truth on a grid, for the records (plots need no backend to redraw it)."""
-        grid = np.round(np.arange(low, high + step / 2, step), 6)
-        return {
-            "p": grid.tolist(),
-            "net_w_per_kg": [float(v) for v in self.net_cost(grid)],
+    def box(self, step: float) -> FloatArray:
+        """A grid over the parameters' ranges at `step`: shape (n,) or (n, len(parameters))."""
+        axes = [
+            np.round(np.arange(r.low, r.high + step / 2, step), 6)
+            for r in (CATALOGUE[name] for name in self.parameters)
+        ]
+        if len(axes) == 1:
+            return axes[0]
+        return np.stack([a.reshape(-1) for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+    def to_json(self, step: float = 0.005) -> dict[str, Any]:
+        """The ground truth on a grid, for the records (plots need no backend to redraw it).
+
+        One parameter: ``p`` and ``net_w_per_kg`` on the onset's range. Several: also
+        ``parameters``, ``optimum``, ``axes`` (one per parameter) and ``net_w_per_kg`` as nested
+        lists over them (at 0.01 when `step` is left at its default: a grid of 0.005 in two
+        dimensions is larger than a record needs).
+        """
+        common = {
             "standing_w_per_kg": self.standing_w_per_kg,
             "unpowered_net_w_per_kg": self.unpowered_net_w_per_kg,
             "p_optimum": self.p_optimum,
         }
+        if len(self.parameters) == 1:
+            grid = self.box(step)
+            return {"p": grid.tolist(), "net_w_per_kg": self.cost(grid).tolist(), **common}
+        step = max(step, 0.01)
+        points = self.box(step)
+        axes = [np.unique(points[:, j]) for j in range(len(self.parameters))]
+        shape = tuple(a.size for a in axes)
+        return {
+            "parameters": list(self.parameters),
+            "optimum": list(self.optimum),
+            "axes": [a.tolist() for a in axes],
+            "net_w_per_kg": self.cost(points).reshape(shape).tolist(),
+            **common,
+        }
 
-    def reduction_pct(self, p: float, low: float = 0.13, high: float = 0.58) -> float:
-        """Net cost saved at `p` relative to the worst setting on [low, high], in percent."""
-        worst = float(self.net_cost(np.linspace(low, high, 1001)).max())
-        return 100.0 * (worst - float(self.net_cost(np.array([p]))[0])) / worst
+    def _worst(self) -> float:
+        if len(self.parameters) == 1:
+            onset = CATALOGUE[self.parameters[0]]
+            return float(self.cost(np.linspace(onset.low, onset.high, 1001)).max())
+        return float(self.cost(self.box(0.01)).max())
 
-    def possible_reduction_pct(self, low: float = 0.13, high: float = 0.58) -> float:
-        """The landscape's max-to-min relative to its max on [low, high], in percent."""
-        return self.reduction_pct(self.p_optimum, low, high)
+    def reduction_pct(self, setting: float | ArrayLike) -> float:
+        """Net cost saved at `setting` relative to the worst setting of the ranges, in percent."""
+        worst = self._worst()
+        return 100.0 * (worst - float(self.cost(setting)[0])) / worst
+
+    def possible_reduction_pct(self) -> float:
+        """The landscape's max-to-min relative to its max on the ranges, in percent."""
+        return self.reduction_pct(self.optimum)
+
+
+def net_from_json(truth: Mapping[str, Any], settings: ArrayLike) -> FloatArray:
+    """The net cost of settings from a ground truth's record (`GroundTruth.to_json`): linear
+    interpolation on its grid, one parameter or several (settings of shape (n, d))."""
+    if "axes" not in truth:
+        net: FloatArray = np.interp(
+            np.asarray(settings, dtype=float), truth["p"], truth["net_w_per_kg"]
+        )
+        return net
+    from scipy.interpolate import RegularGridInterpolator
+
+    axes = [np.asarray(a, dtype=float) for a in truth["axes"]]
+    grid = RegularGridInterpolator(axes, np.asarray(truth["net_w_per_kg"], dtype=float))
+    u = np.asarray(settings, dtype=float).reshape(-1, len(axes))
+    # Settings a hair outside the grid (floating point) are on its edge.
+    low = np.array([a[0] for a in axes])
+    high = np.array([a[-1] for a in axes])
+    inside: FloatArray = grid(np.clip(u, low, high))
+    return inside
 
 
 @dataclass(frozen=True)
@@ -128,12 +202,15 @@ class BackendRequest:
         options: backend-specific options (e.g. a hardware port), by name.
         record_dir: the run's folder, for a backend that keeps records of its own (the rig's
             link log); None when the caller keeps none.
+        parameters: the parameters the session's settings hold (`bilo.parameters`); a
+            simulated backend's ground truth is over these.
     """
 
     subject: int = 0
     seed: int | tuple[int, ...] = 0
     options: Mapping[str, Any] = field(default_factory=dict)
     record_dir: Path | None = None
+    parameters: tuple[str, ...] = ("onset",)
 
 
 class Flushable(Protocol):

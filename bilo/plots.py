@@ -3,7 +3,9 @@
 After the seed's figures: Fig. 5 (SSCM condition means, their cubic and the unpowered line),
 Fig. 6 (raw breaths, the instantaneous cost and the model's estimate over the protocol) and
 Fig. 7 (the optimizer's gradient fits laid on the ground truth, with w_1, start and end); and
-for a study the error in p over time of each optimizer, across subjects.
+for a study the error in p over time of each optimizer, across subjects. A run over two
+parameters has, instead of Fig. 7, its path of settings on the ground truth's contours
+(``path.png``), and a study over several its distance to the optimum.
 """
 
 import json
@@ -13,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from bilo import records, sscm
+from bilo.backend import net_from_json
 from bilo.errors import ConfigError
 from bilo.optimizers.koller import window_estimate
 from bilo.sensor import FloatArray, propagate
@@ -67,6 +70,11 @@ def _column(rows: list[dict[str, Any]], key: str) -> FloatArray:
     return np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
 
 
+def _settings(rows: list[dict[str, Any]], key: str) -> FloatArray:
+    """The records' settings under `key`, shape (n, number of parameters)."""
+    return np.array([np.atleast_1d(r[key]) for r in rows], dtype=float)
+
+
 def plot_run(folder: Path) -> list[Path]:
     """`breaths.png` (Fig. 6-like) and `fits.png` (Fig. 7-like) of an optimization run."""
     plt = _pyplot()
@@ -76,13 +84,15 @@ def plot_run(folder: Path) -> list[Path]:
     summary = _load(folder / records.SUMMARY) or {}
     truth = _load(folder / records.TRUTH)
     tau = summary.get("tau_s") or 42.0
+    parameters = summary.get("parameters") or ["onset"]
     t_min = _column(rows, "t_s") / 60.0
-    y, p_i, p_k = _column(rows, "y"), _column(rows, "p_i"), _column(rows, "p_k")
+    y, p_i, p_k = _column(rows, "y"), _settings(rows, "p_i"), _settings(rows, "p_k")
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True, height_ratios=[3, 2])
     top.plot(t_min, y, ".", ms=3, color="tab:blue", alpha=0.6, label="measured breaths $\\hat y_i$")
     if truth is not None:
-        gross = truth["standing_w_per_kg"] + np.interp(p_i, truth["p"], truth["net_w_per_kg"])
+        one = p_i[:, 0] if len(parameters) == 1 else p_i
+        gross = truth["standing_w_per_kg"] + net_from_json(truth, one)
         top.step(
             t_min,
             gross,
@@ -92,7 +102,7 @@ def plot_run(folder: Path) -> list[Path]:
             label="instantaneous cost $x(p_i)$ (truth)",
         )
     for n, (start, stop, row) in enumerate(_windows(rows)):
-        y_bar = window_estimate(rows[start:stop], row, tau)
+        y_bar = window_estimate(rows[start:stop], row, tau, parameters)
         top.plot(
             t_min[start:stop],
             y_bar,
@@ -106,19 +116,56 @@ def plot_run(folder: Path) -> list[Path]:
         f"{summary.get('optimizer', 'run')} on {summary.get('backend', '?')}, "
         f"subject {summary.get('subject', '?')}"
     )
-    bottom.plot(t_min, p_i, color="tab:gray", lw=0.8, label="applied $p_i$")
-    bottom.plot(t_min, p_k, color="tab:purple", lw=2, label="current $p_k$")
-    if summary.get("p_optimum") is not None:
-        bottom.axhline(summary["p_optimum"], color="k", ls="--", lw=1, label="true optimum")
+    optimum = summary.get("setting_optimum") or {}
+    for j, name in enumerate(parameters):
+        # The seed's names for the onset; the others by their own.
+        label = "p" if name == "onset" else name
+        bottom.plot(
+            t_min, p_i[:, j], color=f"C{7 + j}", lw=0.8, alpha=0.7, label=f"applied {label}$_i$"
+        )
+        bottom.plot(t_min, p_k[:, j], color=f"C{4 + j}", lw=2, label=f"current {label}$_k$")
+        if optimum.get(name) is not None:
+            bottom.axhline(optimum[name], color=f"C{4 + j}", ls="--", lw=1, label=f"true {label}*")
     for row in rows:
         if row.get("evaluated"):
             colour = PASS_COLOUR if row.get("passed") else FAIL_COLOUR
             bottom.axvline(row["t_s"] / 60.0, color=colour, lw=0.6, alpha=0.6)
     bottom.set_xlabel("time (min)")
-    bottom.set_ylabel("onset p (fraction of stride)")
-    bottom.legend(loc="upper right", fontsize=8)
+    bottom.set_ylabel(
+        "onset p (fraction of stride)" if len(parameters) == 1 else "setting (fraction of stride)"
+    )
+    bottom.legend(loc="upper right", fontsize=8, ncol=len(parameters))
     breaths_png = _save(plt, fig, folder / "breaths.png")
+    if len(parameters) == 2:
+        return [breaths_png, _plot_path(folder, p_i, p_k, summary, truth)]
+    if len(parameters) > 2:
+        return [breaths_png]
     return [breaths_png, _plot_fits(folder, rows, summary, truth)]
+
+
+def _plot_path(
+    folder: Path, p_i: FloatArray, p_k: FloatArray, summary: dict[str, Any], truth: Any
+) -> Path:
+    """`path.png`: the settings of a two-parameter run on the ground truth's contours."""
+    plt = _pyplot()
+    names = summary["parameters"]
+    fig, ax = plt.subplots(figsize=(8, 6))
+    if truth is not None and "axes" in truth:
+        x, y = (np.asarray(a) for a in truth["axes"])
+        levels = ax.contourf(x, y, np.asarray(truth["net_w_per_kg"]).T, levels=20, cmap="viridis")
+        fig.colorbar(levels, ax=ax, label="ground truth, net metabolic power (W/kg)")
+    ax.plot(p_i[:, 0], p_i[:, 1], ".", ms=3, color="w", alpha=0.5, label="applied settings")
+    ax.plot(p_k[:, 0], p_k[:, 1], "-", lw=2, color="tab:red", label="recommendation $p_k$")
+    ax.plot(*p_k[0], "o", ms=10, color="tab:red", label="start")
+    ax.plot(*p_k[-1], "*", ms=16, color="tab:red", label="end")
+    optimum = summary.get("setting_optimum")
+    if optimum is not None:
+        ax.plot(optimum[names[0]], optimum[names[1]], "X", ms=12, color="k", label="true optimum")
+    ax.set_xlabel(f"{names[0]} (fraction of stride)")
+    ax.set_ylabel(f"{names[1]} (fraction of stride)")
+    ax.set_title("settings on the ground truth")
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(plt, fig, folder / "path.png")
 
 
 def _windows(rows: list[dict[str, Any]]) -> list[tuple[int, int, dict[str, Any]]]:
@@ -246,28 +293,36 @@ def plot_sscm(folder: Path) -> list[Path]:
 
 
 def plot_study(folder: Path) -> Path:
-    """`study_error.png`: |p_k - p_optimum| over time per optimizer (median and quartiles)."""
+    """`study_error.png`: |p_k - p_optimum| over time per optimizer (median and quartiles);
+    with several parameters the distance of the setting p_k to the optimum."""
     plt = _pyplot()
     study = _load(folder / "study.json")
+    several = len(study.get("parameters", ["onset"])) > 1
     grid = np.arange(0.0, study["minutes"] + 1e-9, 0.5)
     fig, ax = plt.subplots(figsize=(8, 5))
     for n, name in enumerate(study["optimizers"]):
         curves = []
         for run in (r for r in study["per_run"] if r["optimizer"] == name):
             rows = list(records.read_records(Path(run["out_dir"]) / records.BREATHS))
-            if not rows or run.get("p_optimum") is None:
+            if not rows or run.get("setting_optimum") is None:
                 continue
             t = _column(rows, "t_s") / 60.0
-            p_k = np.concatenate([[run["p_start"]], _column(rows, "p_k")])
+            start = np.array(list(run["setting_start"].values()), dtype=float)
+            p_k = np.vstack([start, _settings(rows, "p_k")])
+            optimum = np.array(list(run["setting_optimum"].values()), dtype=float)
             index = np.searchsorted(t, grid, side="right")
-            curves.append(np.abs(p_k[index] - run["p_optimum"]))
+            curves.append(np.linalg.norm(p_k[index] - optimum, axis=1))
         if not curves:
             continue
         q25, q50, q75 = np.percentile(np.array(curves), [25, 50, 75], axis=0)
         ax.plot(grid, q50, color=f"C{n}", lw=2, label=f"{name}: median over {len(curves)}")
         ax.fill_between(grid, q25, q75, color=f"C{n}", alpha=0.2, label=f"{name}: quartiles")
     ax.set_xlabel("time (min)")
-    ax.set_ylabel("|p_k - p_optimum| (fraction of stride)")
+    ax.set_ylabel(
+        "distance of p_k to the optimum (fraction of stride)"
+        if several
+        else "|p_k - p_optimum| (fraction of stride)"
+    )
     ax.set_title(f"study: {study['subjects']} subjects on {study['backend']}")
     ax.legend(fontsize=8)
     path = _save(plt, fig, folder / "study_error.png")

@@ -4,8 +4,10 @@ Entities of an optimization run:
     ``breaths/measured``        each breath's measurement y_i (W/kg)
     ``breaths/model_estimate``  each evaluation window's fitted model y_bar_i (eqs. 4-8)
     ``cost/instantaneous``      the true instantaneous cost x(p_i), when the backend knows it
-    ``setting/p_i``, ``setting/p_k``, ``setting/p_optimum``
+    ``setting/p_i``, ``setting/p_k``, ``setting/p_optimum``  the onset's
+    ``setting/<name>_i``, ``_k``, ``_optimum``  each further parameter's (e.g. ``end``)
     ``fits/w_1``, ``fits/lambda_1``  each evaluation's Akaike weight and gradient
+                                (``fits/lambda_1_<name>`` per parameter with several)
     ``events``                  a text line per evaluation (passed or failed) and per step
 Entities of an SSCM day: ``breaths/measured``, ``sscm/condition_mean`` (each breath's condition
 mean), ``events`` (the condition schedule), and static ``sscm/landscape/*`` (the condition means,
@@ -21,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from bilo import sscm
+from bilo.backend import net_from_json
 from bilo.errors import ConfigError
 from bilo.optimizers.koller import window_estimate
 
@@ -101,12 +104,22 @@ class RunRecorder:
         stream: an open recording stream (`open_stream`).
         tau_s: the optimizer's tau, to redraw each evaluation's model estimate.
         truth: the run's ``truth.json`` content, or None.
+        parameters: the run's shaping parameters, in the order of its settings.
     """
 
-    def __init__(self, stream: Any, tau_s: float, truth: Mapping[str, Any] | None) -> None:
+    def __init__(
+        self,
+        stream: Any,
+        tau_s: float,
+        truth: Mapping[str, Any] | None,
+        parameters: Sequence[str] = ("onset",),
+    ) -> None:
         self.stream = stream
         self._tau = tau_s
         self._truth = truth
+        self._parameters = tuple(parameters)
+        # The seed's names for the onset, the parameter's own for the others.
+        self._names = ["p" if n == "onset" else n for n in self._parameters]
         self._columns = _Columns(stream)
         self._rows: list[Mapping[str, Any]] = []
         self._events: tuple[list[float], list[str]] = ([], [])
@@ -116,13 +129,16 @@ class RunRecorder:
         self._rows.append(record)
         t, c = record["t_s"], self._columns
         c.add("breaths/measured", t, record["y"])
-        c.add("setting/p_i", t, _first(record["p_i"]))
-        c.add("setting/p_k", t, _first(record["p_k"]))
+        p_i, p_k = np.atleast_1d(record["p_i"]), np.atleast_1d(record["p_k"])
+        for j, name in enumerate(self._names):
+            c.add(f"setting/{name}_i", t, float(p_i[j]))
+            c.add(f"setting/{name}_k", t, float(p_k[j]))
         if self._truth is not None:
-            p_i = _first(record["p_i"])
-            net = float(np.interp(p_i, self._truth["p"], self._truth["net_w_per_kg"]))
+            net = float(net_from_json(self._truth, p_i if len(p_i) > 1 else p_i[0])[0])
             c.add("cost/instantaneous", t, self._truth["standing_w_per_kg"] + net)
-            c.add("setting/p_optimum", t, self._truth["p_optimum"])
+            optimum = self._truth.get("optimum", [self._truth["p_optimum"]])
+            for name, value in zip(self._names, optimum, strict=True):
+                c.add(f"setting/{name}_optimum", t, float(value))
         if record.get("evaluated"):
             self._evaluation(record)
         if len(self._rows) % _BATCH == 0:
@@ -131,12 +147,16 @@ class RunRecorder:
     def _evaluation(self, record: Mapping[str, Any]) -> None:
         t, c = record["t_s"], self._columns
         c.add("fits/w_1", t, record.get("w_1"))
-        c.add("fits/lambda_1", t, record.get("lambda_1"))
+        if len(self._parameters) == 1:
+            c.add("fits/lambda_1", t, record.get("lambda_1"))
+        else:
+            for name in self._parameters:
+                c.add(f"fits/lambda_1_{name}", t, record.get(f"lambda_1_{name}"))
         verdict = "passed" if record.get("passed") else "failed"
         line = f"evaluation at p_k={_first(record['p_k']):.4f}: w_1={record['w_1']:.3f} {verdict}"
         if record.get("lambda_0") is not None:
             window = self._rows[-int(record["window_breaths"]) :]
-            y_bar = window_estimate(window, record, self._tau)
+            y_bar = window_estimate(window, record, self._tau, self._parameters)
             for row, value in zip(window, y_bar, strict=True):
                 c.add("breaths/model_estimate", row["t_s"], float(value))
         if record.get("passed"):

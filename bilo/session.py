@@ -21,11 +21,13 @@ from bilo.errors import ConfigError, RunError
 from bilo.loop import Resume, optimize
 from bilo.metrics import session_metrics
 from bilo.optimizers.base import Optimizer, OptimizerRequest
-from bilo.optimizers.koller import KollerSettings
+from bilo.optimizers.windowed import Bounds
+from bilo.parameters import parameter_set
 from bilo.progress import Progress
 from bilo.sscm import minimum, noise_free_cubic
 from bilo.validation import check_int, check_range
 
+#: What a session optimizes unless told otherwise: the seed's onset.
 PARAMETERS = ("onset",)
 LITERATURE_TAU_S = 42.0
 _STREAM_START = 1
@@ -44,12 +46,15 @@ class RunSpec:
         optimizer: optimizer name (entry point in ``bilo.optimizers``).
         minutes: session length.
         seed: random seed of this session.
-        start: initial onset; None draws it uniformly within the optimizer's safety bounds.
+        start: initial onset; None draws it uniformly within the optimizer's safety bounds (the
+            other parameters' starts are always drawn within their bounds).
         tau_s: the tau the optimizer's sensor model uses; None takes the subject's known tau
             (a simulation's truth, as if measured on an SSCM day) or the literature's 42 s.
         out_dir: the run's folder; None makes one under ``bilo-runs/``.
         optimizer_options: overrides of the optimizer's settings.
         backend_options: backend-specific options.
+        parameters: the shaping parameters optimized (`bilo.parameters`); the others keep the
+            device's default behaviour.
     """
 
     backend: str = "analytic"
@@ -62,16 +67,23 @@ class RunSpec:
     out_dir: Path | None = None
     optimizer_options: Mapping[str, Any] = field(default_factory=dict)
     backend_options: Mapping[str, Any] = field(default_factory=dict)
+    parameters: tuple[str, ...] = PARAMETERS
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "parameters", parameter_set(self.parameters))
+        if self.parameters[0] != "onset":
+            raise ConfigError(
+                "parameters must include the onset: the device has no default onset "
+                f"(got {list(self.parameters)})"
+            )
         check_int("subject", self.subject, 0, None)
         check_range("minutes", self.minutes, 0, 24 * 60, low_open=True)
         check_int("seed", self.seed, 0, None)
         if self.tau_s is not None:
             check_range("tau", self.tau_s, 5, 600)
         if self.start is not None:
-            low, high = safety_bounds(self)
-            check_range("start", self.start, low, high)
+            bounds = search_bounds(self)
+            check_range("start", self.start, bounds.low[0], bounds.high[0])
 
 
 def run_label(spec: RunSpec, kind: str = "run") -> str:
@@ -79,19 +91,25 @@ def run_label(spec: RunSpec, kind: str = "run") -> str:
     return f"{kind}-{spec.backend}-s{spec.subject}-seed{spec.seed}"
 
 
-def safety_bounds(spec: RunSpec) -> tuple[float, float]:
-    """The bounds on p_k: the seed's, unless the optimizer options override p_min or p_max."""
-    given = {k: v for k, v in spec.optimizer_options.items() if k in ("p_min", "p_max")}
-    bounds = KollerSettings.from_options(given)
-    return bounds.p_min, bounds.p_max
+def search_bounds(spec: RunSpec) -> Bounds:
+    """The bounds on the recommendation: the defaults, unless the optimizer options override
+    them (p_min, p_max for the onset, as for the seed's optimizer; end_min, end_max)."""
+    return Bounds.of(spec.parameters, spec.optimizer_options)
 
 
-def start_setting(spec: RunSpec) -> float:
-    """The initial onset: given, or drawn within the safety bounds from the session's seed."""
-    if spec.start is not None:
-        return spec.start
+def start_setting(spec: RunSpec) -> tuple[float, ...]:
+    """The initial setting, drawn within the search bounds from the session's seed (the onset
+    given by `spec.start` if set)."""
     rng = np.random.default_rng([spec.seed, spec.subject, _STREAM_START])
-    return float(rng.uniform(*safety_bounds(spec)))
+    bounds = search_bounds(spec)
+    if len(spec.parameters) == 1:
+        # One scalar draw: the starts of one-parameter sessions of earlier releases.
+        start = [float(rng.uniform(bounds.low[0], bounds.high[0]))]
+    else:
+        start = [float(v) for v in rng.uniform(bounds.low, bounds.high)]
+    if spec.start is not None:
+        start[0] = spec.start
+    return tuple(start)
 
 
 def make_backend(
@@ -105,18 +123,19 @@ def make_backend(
             seed=(spec.seed, spec.subject, stream),
             options=spec.backend_options,
             record_dir=record_dir,
+            parameters=spec.parameters,
         )
     )
     return backend
 
 
-def make_optimizer(spec: RunSpec, start: float, tau_s: float | None) -> Optimizer:
+def make_optimizer(spec: RunSpec, start: tuple[float, ...], tau_s: float | None) -> Optimizer:
     """The session's optimizer; its sensor model uses `spec.tau_s`, else `tau_s`, else 42 s."""
     factory = plugins.load(plugins.OPTIMIZERS, spec.optimizer)
     optimizer: Optimizer = factory(
         OptimizerRequest(
-            parameters=PARAMETERS,
-            start=(start,),
+            parameters=spec.parameters,
+            start=start,
             tau_s=spec.tau_s or tau_s or LITERATURE_TAU_S,
             options=spec.optimizer_options,
             seed=spec.seed,
@@ -145,7 +164,8 @@ def run(
         "bilo_version": __version__,
         "python": platform.python_version(),
         "spec": {**asdict(spec), "out_dir": str(out_dir)},
-        "p_start": start,
+        "p_start": start[0],
+        "start": list(start),
     }
     records.write_json(out_dir / records.CONFIG, config)
     return _drive(spec, start, progress, replay=[], rerun=rerun)
@@ -174,9 +194,11 @@ def resume(
     recorded = dict(config["spec"])
     recorded["out_dir"] = out_dir
     recorded["backend_options"] = {**recorded["backend_options"], **backend_options}
+    recorded["parameters"] = tuple(recorded.get("parameters", PARAMETERS))
     spec = RunSpec(**recorded)
     rows = list(records.read_records(out_dir / records.BREATHS))
-    return _drive(spec, float(config["p_start"]), progress, replay=rows, rerun=rerun)
+    start = tuple(float(v) for v in config.get("start", [config["p_start"]]))
+    return _drive(spec, start, progress, replay=rows, rerun=rerun)
 
 
 def _replay(optimizer: Optimizer, rows: list[dict[str, Any]]) -> None:
@@ -194,7 +216,7 @@ def _replay(optimizer: Optimizer, rows: list[dict[str, Any]]) -> None:
 
 def _drive(
     spec: RunSpec,
-    start: float,
+    start: tuple[float, ...],
     progress: Progress | None,
     replay: list[dict[str, Any]],
     rerun: RerunTarget | None = None,
@@ -224,7 +246,8 @@ def _drive(
 
             stream = open_stream(rerun.path, rerun.spawn, name=out_dir.name)
             backend_recording = backend.record(stream)
-            observers.append(RunRecorder(stream, summary["tau_s"] or LITERATURE_TAU_S, truth))
+            tau = summary["tau_s"] or LITERATURE_TAU_S
+            observers.append(RunRecorder(stream, tau, truth, spec.parameters))
         with records.RecordWriter(out_dir / records.BREATHS) as writer:
             writer.count = len(replay)
             try:
@@ -261,11 +284,15 @@ def _outcome(
 ) -> dict[str, Any]:
     """The keys of a session's summary that say how it went."""
     wall = time.perf_counter() - wall0
-    final = float(optimizer.recommendation[0])
+    final = optimizer.recommendation
     truth = backend.subject.truth
     return {
-        "p_final": final,
-        "p_error": None if truth is None else abs(final - truth.p_optimum),
+        "p_final": float(final[0]),
+        "p_error": None if truth is None else abs(float(final[0]) - truth.p_optimum),
+        "setting_final": _named(optimizer.parameters, final),
+        "setting_error": None
+        if truth is None
+        else float(np.linalg.norm(final - np.asarray(truth.optimum))),
         "reduction_final_pct": None if truth is None else truth.reduction_pct(final),
         "breaths": breaths,
         "steps": optimizer.steps,
@@ -274,19 +301,33 @@ def _outcome(
     }
 
 
-def _summary(spec: RunSpec, backend: Backend, optimizer: Optimizer, start: float) -> dict[str, Any]:
-    """The keys of a session's summary that do not depend on how it went."""
+def _named(parameters: tuple[str, ...], values: Any) -> dict[str, float]:
+    return {name: float(v) for name, v in zip(parameters, values, strict=True)}
+
+
+def _summary(
+    spec: RunSpec, backend: Backend, optimizer: Optimizer, start: tuple[float, ...]
+) -> dict[str, Any]:
+    """The keys of a session's summary that do not depend on how it went.
+
+    The ``p_*`` keys are the onset's (the seed's p); ``setting_*`` hold every parameter.
+    """
     truth = backend.subject.truth
+    one = spec.parameters == PARAMETERS
     return {
         "backend": spec.backend,
         "subject": spec.subject,
         "optimizer": spec.optimizer,
         "minutes": spec.minutes,
         "seed": spec.seed,
-        "p_start": start,
+        "parameters": list(spec.parameters),
+        "p_start": start[0],
+        "setting_start": _named(spec.parameters, start),
         "p_optimum": None if truth is None else truth.p_optimum,
-        # What a noise-free SSCM day would call the optimum: the cubic through the true costs.
-        "p_optimum_sscm": None if truth is None else minimum(noise_free_cubic(truth)),
+        "setting_optimum": None if truth is None else _named(truth.parameters, truth.optimum),
+        # What a noise-free SSCM day would call the optimum: the cubic through the true costs
+        # (the SSCM protocol measures the onset alone).
+        "p_optimum_sscm": None if truth is None or not one else minimum(noise_free_cubic(truth)),
         # The tau of the optimizer's sensor model, as `make_optimizer` chose it.
         "tau_s": spec.tau_s or backend.subject.tau_s or LITERATURE_TAU_S,
         "tau_true_s": backend.subject.tau_s,

@@ -24,6 +24,7 @@ from bilo import plugins, records
 from bilo.errors import ConfigError, RunError
 from bilo.mapping import schedule_rng, sscm_day
 from bilo.optimizers.base import OptimizerRequest
+from bilo.optimizers.windowed import Bounds
 from bilo.progress import Progress
 from bilo.session import LITERATURE_TAU_S, PARAMETERS, STREAM_SSCM, RunSpec, make_backend, run
 from bilo.validation import check_int, check_range
@@ -47,6 +48,9 @@ class StudySpec:
         optimizer_options: overrides of the optimizers' settings, the same for every run.
         backend_options: the backend's options, the same for every run.
         sscm: an SSCM day per subject first, its fitted tau used by the optimizers.
+        parameters: the shaping parameters optimized (`bilo.parameters`). The SSCM day
+            measures the onset alone: with more parameters it gives the runs their tau, and its
+            optimum is no ground truth for them (no ``p_error_sscm``).
     """
 
     backend: str = "analytic"
@@ -60,18 +64,24 @@ class StudySpec:
     optimizer_options: Mapping[str, Any] = field(default_factory=dict)
     backend_options: Mapping[str, Any] = field(default_factory=dict)
     sscm: bool = True
+    parameters: tuple[str, ...] = PARAMETERS
 
     def __post_init__(self) -> None:
         check_int("subjects", self.subjects, 1, 100_000)
+        # The same checks as every run's, before any worker starts.
+        parameters = RunSpec(parameters=self.parameters).parameters
+        object.__setattr__(self, "parameters", parameters)
         check_range("minutes", self.minutes, 0, 24 * 60, low_open=True)
         if self.workers is not None:
             check_int("workers", self.workers, 1, 1024)
         if self.executor not in EXECUTORS:
             raise ConfigError(f"executor must be one of {EXECUTORS} (got {self.executor!r})")
         # Fail before any worker starts: each optimizer is built once with the study's options.
+        bounds = Bounds.of(parameters, self.optimizer_options)
+        middle = tuple(float(v) for v in (bounds.low + bounds.high) / 2)
         for name in self.optimizers:
             plugins.load(plugins.OPTIMIZERS, name)(
-                OptimizerRequest(PARAMETERS, (0.35,), LITERATURE_TAU_S, self.optimizer_options)
+                OptimizerRequest(parameters, middle, LITERATURE_TAU_S, self.optimizer_options)
             )
 
 
@@ -190,7 +200,10 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         v = values(key)
         return float(v.std(ddof=1)) if v.size > 1 else None
 
-    errors = values("p_error")
+    def median(key: str) -> float | None:
+        v = values(key)
+        return float(np.median(v)) if v.size else None
+
     completed = [r for r in per_run if "failed" not in r and r.get("p_optimum") is not None]
     times = [r["time_to_within_005_min"] for r in completed]
     reached = [t for t in times if t is not None]
@@ -202,7 +215,10 @@ def aggregate(per_run: Sequence[dict[str, Any]]) -> dict[str, float | None]:
         "failed": sum(1 for r in per_run if "failed" in r),
         "p_error_mean": mean("p_error"),
         "p_error_sd": sd("p_error"),
-        "p_error_median": float(np.median(errors)) if errors.size else None,
+        "p_error_median": median("p_error"),
+        "setting_error_mean": mean("setting_error"),
+        "setting_error_sd": sd("setting_error"),
+        "setting_error_median": median("setting_error"),
         "p_error_sscm_mean": mean("p_error_sscm"),
         "p_error_sscm_sd": sd("p_error_sscm"),
         "reduction_optimal_mean": mean("reduction_optimal_pct"),
@@ -271,6 +287,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
                 optimizer_options=spec.optimizer_options,
                 backend_options=spec.backend_options,
+                parameters=spec.parameters,
             )
             for subject, day in enumerate(days)
         ]
@@ -279,8 +296,9 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         for row, day in zip(runs, days, strict=True):
             if _fitted(day) and "failed" not in row:
                 row["tau_sscm_s"] = day["tau_s"]
-                row["p_optimum_sscm_day"] = day["p_optimum"]
-                row["p_error_sscm"] = abs(row["p_final"] - day["p_optimum"])
+                if spec.parameters == PARAMETERS:
+                    row["p_optimum_sscm_day"] = day["p_optimum"]
+                    row["p_error_sscm"] = abs(row["p_final"] - day["p_optimum"])
         results[name] = {**aggregate(runs), "wall_s": time.perf_counter() - wall0}
         per_run.extend(runs)
     study = {
@@ -289,6 +307,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         "minutes": spec.minutes,
         "seed": spec.seed,
         "optimizers": list(spec.optimizers),
+        "parameters": list(spec.parameters),
         "optimizer_options": dict(spec.optimizer_options),
         "backend_options": dict(spec.backend_options),
         "sscm": spec.sscm,

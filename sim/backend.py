@@ -3,17 +3,19 @@
 Each breath, the physics walks on for the breath's length (drawn by the breath sensor of
 `bilo.breath`, in whole control ticks) and the metabolic model's energy over it, divided by its
 length, is the breath's true mean cost; eq. 1 dynamics with the subject's tau and the noise at
-the subject's SNR make the measurement. Every onset the optimizer asks for goes to the device's
-controller at the next control tick. Standing is the metabolic model's standing cost with the
-physics at rest; walking (unpowered or powered) goes on without a break from one walking
-condition to the next, as on a treadmill. When the subject starts walking, the walker first
-walks `PREROLL_S` unassisted and unmeasured (the treadmill's start-up: the simulated person's
-start from a standing pose at full speed is not a person's, and the device's controller needs
-five strides for its phase estimate), with the device worn unpowered, as its landscape was
-measured. The device is the one its landscape was measured with (`sim.exo.ExoConfig`).
+the subject's SNR make the measurement. Every setting the optimizer asks for (the onset, and the
+actuation end where it is a parameter) goes to the device's controller at the next control tick.
+Standing is the metabolic model's standing cost with the physics at rest; walking (unpowered or
+powered) goes on without a break from one walking condition to the next, as on a treadmill. When
+the subject starts walking, the walker first walks `PREROLL_S` unassisted and unmeasured (the
+treadmill's start-up: the simulated person's start from a standing pose at full speed is not a
+person's, and the device's controller needs five strides for its phase estimate), with the
+device worn unpowered, as its landscape was measured. The device is the one its landscape was
+measured with (`sim.exo.ExoConfig`).
 
 The subject's ground truth (true optimum, reduction possible, the noise SD's reference cost) is
-its measured landscape (`sim.landscape`), shipped or cached.
+its measured landscape (`sim.landscape`), shipped or cached: over the onset, or over the onset
+and the end (the two-parameter `sim.landscape.Surface`).
 """
 
 import logging
@@ -25,13 +27,14 @@ from bilo.backend import (
     Backend,
     BackendRequest,
     Breath,
+    GroundTruth,
     Mode,
     Setting,
     SubjectInfo,
 )
-from bilo.backends.steady import mapped_onset
 from bilo.breath import BreathSensor, BreathSettings, split_options
 from bilo.errors import ConfigError, RunError
+from bilo.parameters import check_setting, require_parameters
 from sim import landscape
 from sim.exo import ExoConfig
 from sim.landscape import Landscape
@@ -56,18 +59,19 @@ class SimBackend(Backend):
         rng: np.random.Generator,
         config: WalkerConfig | None = None,
         exo: ExoConfig | None = None,
+        truth: GroundTruth | None = None,
     ) -> None:
         self._person = subject
         self._exo = exo or ExoConfig()
         self._landscape = terrain
-        self._truth = terrain.truth()
+        self._truth = truth or terrain.truth()
         self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
         self._breathing = breathing
         self._rng = rng
         self._config = config or WalkerConfig()
         self._sensor: BreathSensor | None = None
         self._walker: Walker | None = None
-        self._p: float | None = None
+        self._p: tuple[float, ...] | None = None
         self._recorder: WalkRecorder | None = None
 
     @property
@@ -80,9 +84,11 @@ class SimBackend(Backend):
         return self._walker
 
     def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
-        p = None if setting is None else mapped_onset(setting, "the sim backend")
+        p = None if setting is None else self._values(setting)
         if mode is Mode.POWERED and p is None:
-            raise ConfigError("a powered condition needs a setting with 'onset'")
+            raise ConfigError(
+                f"a powered condition needs a setting of {list(self._truth.parameters)}"
+            )
         if self._sensor is None:
             self._sensor = BreathSensor(self._breathing, self._rng, y0=self._truth.gross(mode, p))
         if mode is Mode.STANDING:
@@ -99,7 +105,7 @@ class SimBackend(Backend):
         return setting
 
     def apply(self, setting: Setting) -> Setting:
-        p = mapped_onset(setting, "the sim backend")
+        p = self._values(setting)
         if self._sensor is None:
             return self.set_mode(Mode.POWERED, setting) or setting
         self._power(self._walking(), p)
@@ -130,9 +136,12 @@ class SimBackend(Backend):
             self._walker = walker
         return self._walker
 
-    def _power(self, walker: Walker, p: float) -> None:
+    def _values(self, setting: Setting) -> tuple[float, ...]:
+        return check_setting(setting, self._truth.parameters, "the sim backend")
+
+    def _power(self, walker: Walker, p: tuple[float, ...]) -> None:
         self._p = p
-        walker.set_device("powered", p)
+        walker.set_device("powered", *p)
 
     def _advance(self, h: float) -> tuple[float, float]:
         """Walk (or stand) about `h` seconds: (seconds elapsed, mean gross cost W/kg)."""
@@ -153,13 +162,18 @@ class SimBackend(Backend):
                 walker.step()
                 recorder.tick()
         if walker.fell:
-            setting = "unpowered" if self._p is None else f"p = {self._p:.3f}"
+            setting = "unpowered" if self._p is None else self._label(self._p)
             raise RunError(
                 f"subject {self._person.number} fell after {walker.time:.1f} s of walking "
                 f"({setting})"
             )
         elapsed = walker.time - start
         return elapsed, (walker.metabolics.energy_j - energy) / elapsed / self._info.mass_kg
+
+    def _label(self, p: tuple[float, ...]) -> str:
+        return ", ".join(
+            f"{name} = {v:.3f}" for name, v in zip(self._truth.parameters, p, strict=True)
+        )
 
 
 def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) -> BreathSettings:
@@ -179,10 +193,26 @@ def landscape_of(subject: Subject) -> Landscape:
     return landscape.load(subject)
 
 
+def truth_of(subject: Subject, terrain: Landscape, parameters: tuple[str, ...]) -> GroundTruth:
+    """The subject's ground truth over `parameters`: its landscape, or its surface."""
+    require_parameters(parameters, (("onset",), ("onset", "end")), "the simulated subject")
+    if parameters == ("onset",):
+        return terrain.truth()
+    if landscape.find(subject.number, landscape.SurfaceConfig()) is None:
+        LOG.warning(
+            "subject %d: computing its onset-by-end surface once (a few minutes), cached under %s",
+            subject.number,
+            landscape.default_cache_dir(),
+        )
+    return landscape.load_surface(subject).truth()
+
+
 def create(request: BackendRequest) -> SimBackend:
     """Entry point of group ``bilo.backends``; options are fields of `BreathSettings`."""
     options, _ = split_options(request.options, (), "sim")
     subject = draw_subject(request.subject)
     terrain = landscape_of(subject)
+    truth = truth_of(subject, terrain, request.parameters)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
-    return SimBackend(subject, terrain, breathing_of(subject, terrain, options), rng)
+    breathing = breathing_of(subject, terrain, options)
+    return SimBackend(subject, terrain, breathing, rng, truth=truth)

@@ -1,11 +1,11 @@
 """The `surrogate` backend: a simulated subject's landscape through the same breath sensor.
 
-The same subjects as `sim`, without the physics in the loop: the subject's steady-state costs are
-its measured landscape (`sim.landscape`, computed once by the walker and cached), smoothly
-interpolated, and the breaths come from the same breath model with the same tau, SNR and
-options as the `sim` backend's. What it leaves out is the physics' own breath-to-breath
-variability and the transients of the gait's adaptation, so it is the cheap stand-in for
-algorithm tuning over thousands of runs, and `sim` is the check.
+The same subjects as `sim`, without the physics in the loop: the subject's steady-state costs
+are its measured landscape (`sim.landscape`, computed once by the walker and cached), smoothly
+interpolated (over the onset, or the onset and the actuation end), and the breaths come from the
+same breath model with the same tau, SNR and options as the `sim` backend's. What it leaves out
+is the physics' own breath-to-breath variability and the transients of the gait's adaptation, so
+it is the cheap stand-in for algorithm tuning over thousands of runs, and `sim` is the check.
 """
 
 import numpy as np
@@ -13,7 +13,7 @@ import numpy as np
 from bilo.backend import BackendRequest, SubjectInfo
 from bilo.backends.steady import SteadyStateBackend
 from bilo.breath import split_options
-from sim.backend import breathing_of, landscape_of
+from sim.backend import breathing_of, landscape_of, truth_of
 from sim.subjects import subject as draw_subject
 
 
@@ -22,6 +22,7 @@ def create(request: BackendRequest) -> SteadyStateBackend:
     options, _ = split_options(request.options, (), "surrogate")
     subject = draw_subject(request.subject)
     terrain = landscape_of(subject)
-    info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, terrain.truth())
+    truth = truth_of(subject, terrain, request.parameters)
+    info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, truth)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
     return SteadyStateBackend(info, breathing_of(subject, terrain, options), rng, "surrogate")

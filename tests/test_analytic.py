@@ -86,8 +86,10 @@ def test_bad_use_is_refused():
         backend.next_breath()
     with pytest.raises(ConfigError, match=r"onset must be in"):
         backend.apply({"onset": 0.7})
-    with pytest.raises(ConfigError, match="'onset' only"):
+    with pytest.raises(ConfigError, match=r"takes the parameters \['onset'\]"):
         backend.apply({"onset": 0.3, "pressure": 500.0})
+    with pytest.raises(ConfigError, match=r"landscapes over onset or onset\+end"):
+        create(BackendRequest(parameters=("end",)))
     with pytest.raises(ConfigError, match="needs a setting"):
         backend.set_mode(Mode.POWERED)
     with pytest.raises(ConfigError, match=r"unknown analytic option\(s\) \['port'\]"):
@@ -122,3 +124,25 @@ def test_outliers_at_the_given_rate():
 def test_missing_breaths_lengthen_the_reported_interval():
     _, _, h = _residuals({"missing_rate": 0.1}, n=5000)
     assert 60.0 / h.mean() == pytest.approx(19.0 * 0.9, rel=0.03)
+
+
+def test_two_parameters_add_a_bowl_in_the_end_about_the_subjects_own_optimum():
+    subject = AnalyticSubject.draw(4)
+    backend = create(BackendRequest(subject=4, parameters=("onset", "end")))
+    truth = backend.subject.truth
+    assert truth.parameters == ("onset", "end")
+    assert truth.optimum == (subject.p_optimum, subject.end_optimum)
+    # At the best end the onset's landscape is the one-parameter subject's, point for point.
+    p = np.linspace(*MAPPED_RANGE, 7)
+    on_ridge = truth.cost(np.column_stack([p, np.full(7, subject.end_optimum)]))
+    np.testing.assert_allclose(on_ridge, subject.net_cost(p))
+    # Half the onset's depth over the end's whole range, by hand at the end farthest away.
+    far = 0.30 if subject.end_optimum > 0.475 else 0.65
+    bowl = truth.cost([subject.p_optimum, far])[0] - truth.cost(truth.optimum)[0]
+    expected = 0.5 * subject.depth_w_per_kg * ((far - subject.end_optimum) / 0.35) ** 2
+    assert bowl == pytest.approx(expected)
+    with pytest.raises(ConfigError, match="end must be in"):
+        backend.apply({"onset": 0.3, "end": 0.2})
+    assert backend.apply({"onset": 0.3, "end": 0.5}) == {"onset": 0.3, "end": 0.5}
+    # The same subject's one-parameter draws are those of a one-parameter request.
+    assert create(BackendRequest(subject=4)).subject.truth.p_optimum == subject.p_optimum

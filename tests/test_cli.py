@@ -84,6 +84,16 @@ def test_human_summary(tmp_path, capsys):
     assert "true optimum" in out and "reduction reached" in out and str(tmp_path / "r") in out
 
 
+def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
+    argv = ["run", "--backend", "analytic", "--param", "onset", "end", "--minutes", "10"]
+    assert main([*argv, "--quiet", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "setting: start onset 0." in out and ", end 0." in out and "true optimum onset" in out
+    r = _json(capsys, [*argv, "--json", "--quiet", "--out", str(tmp_path / "j")])
+    assert set(r) >= RUN_KEYS | {"setting_start", "setting_final", "setting_optimum"}
+    assert list(r["setting_final"]) == ["onset", "end"] and r["parameters"] == ["onset", "end"]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -98,6 +108,8 @@ def test_human_summary(tmp_path, capsys):
         (["run", "--minutes", "soon"], "invalid float value: 'soon'"),
         (["study", "--backend", "analytic", "--subjects", "0"], "subjects must be an integer"),
         (["walkies"], "invalid choice: 'walkies'"),
+        (["run", "--param", "onset", "pressure"], "argument --param: invalid choice: 'pressure'"),
+        (["run", "--backend", "analytic", "--param", "end"], "parameters must include the onset"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, message):

@@ -14,6 +14,11 @@ Depth as in the seed (Table II, Sec. V-B): max-to-min :math:`D \sim N(0.80, 0.18
 :math:`D / x_\max \sim N(0.196, 0.032)`. Unpowered walking costs as much as the worst powered
 setting (a hypothetical choice). tau is drawn as the seed's subjects (47.8 +- 12.4 s), SNR about 4.
 
+With the actuation end as a second parameter (`bilo.parameters`), the landscape adds a bowl in
+the end about the subject's own :math:`e^* \sim U(0.42, 0.56)`, half as deep over the end's
+range as the onset's (equally hypothetical):
+:math:`x(p, e) = x(p) + \tfrac{D}{2} \left(\frac{e - e^*}{0.35}\right)^2`.
+
 Subject parameters come from a generator seeded by the subject number alone, so subject 3 is the
 same hypothetical person in every command; the run's seed drives breath timing and noise only.
 """
@@ -26,6 +31,7 @@ from numpy.typing import ArrayLike
 from bilo.backend import BackendRequest, GroundTruth, SubjectInfo
 from bilo.backends.steady import MAPPED_RANGE, SteadyStateBackend
 from bilo.breath import BreathSettings, split_options
+from bilo.parameters import END, require_parameters
 from bilo.sensor import FloatArray
 from bilo.validation import check_int
 
@@ -47,6 +53,7 @@ class AnalyticSubject:
         tau_s: metabolic time constant.
         snr: unpowered gross cost over the breath noise SD.
         mass_kg: body mass.
+        end_optimum: the best actuation end, where the end is a parameter.
     """
 
     index: int
@@ -58,6 +65,7 @@ class AnalyticSubject:
     tau_s: float
     snr: float
     mass_kg: float
+    end_optimum: float
 
     @classmethod
     def draw(cls, index: int) -> "AnalyticSubject":
@@ -76,6 +84,8 @@ class AnalyticSubject:
             tau_s=float(np.clip(rng.normal(47.8, 12.4), 20.0, 90.0)),
             snr=float(np.clip(rng.normal(4.0, 0.4), 3.0, 5.0)),
             mass_kg=float(np.clip(rng.normal(72.2, 5.3), 55.0, 95.0)),
+            # Drawn last: the one-parameter subjects stay those of earlier releases.
+            end_optimum=float(rng.uniform(0.42, 0.56)),
         )
 
     def _shape(self, p: FloatArray) -> FloatArray:
@@ -99,12 +109,32 @@ class AnalyticSubject:
     def noise_sd(self) -> float:
         return (self.standing_w_per_kg + self.unpowered_net_w_per_kg) / self.snr
 
-    def truth(self) -> GroundTruth:
+    def net_cost_2d(self, settings: ArrayLike) -> FloatArray:
+        """Steady-state net cost (W/kg) at settings (onset, end), shape (n, 2)."""
+        u = np.atleast_2d(np.asarray(settings, dtype=float))
+        bowl = (
+            0.5 * self.depth_w_per_kg * ((u[:, 1] - self.end_optimum) / (END.high - END.low)) ** 2
+        )
+        cost: FloatArray = self.net_cost(u[:, 0]) + bowl
+        return cost
+
+    def truth(self, parameters: tuple[str, ...] = ("onset",)) -> GroundTruth:
+        """The ground truth over `parameters`: the onset, or the onset and the end."""
+        require_parameters(parameters, (("onset",), ("onset", "end")), "the analytic backend")
+        if parameters == ("onset",):
+            return GroundTruth(
+                net_cost=self.net_cost,
+                standing_w_per_kg=self.standing_w_per_kg,
+                unpowered_net_w_per_kg=self.unpowered_net_w_per_kg,
+                p_optimum=self.p_optimum,
+            )
         return GroundTruth(
-            net_cost=self.net_cost,
+            net_cost=self.net_cost_2d,
             standing_w_per_kg=self.standing_w_per_kg,
             unpowered_net_w_per_kg=self.unpowered_net_w_per_kg,
             p_optimum=self.p_optimum,
+            parameters=parameters,
+            optimum=(self.p_optimum, self.end_optimum),
         )
 
 
@@ -116,8 +146,10 @@ class AnalyticBackend(SteadyStateBackend):
         subject: AnalyticSubject,
         rng: np.random.Generator,
         breathing: BreathSettings | None = None,
+        parameters: tuple[str, ...] = ("onset",),
     ) -> None:
-        info = SubjectInfo(subject.index, subject.mass_kg, subject.tau_s, subject.truth())
+        truth = subject.truth(parameters)
+        info = SubjectInfo(subject.index, subject.mass_kg, subject.tau_s, truth)
         breathing = breathing or BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd)
         super().__init__(info, breathing, rng, "analytic")
 
@@ -128,4 +160,4 @@ def create(request: BackendRequest) -> AnalyticBackend:
     subject = AnalyticSubject.draw(request.subject)
     breathing = BreathSettings(tau_s=subject.tau_s, noise_sd=subject.noise_sd, **options)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
-    return AnalyticBackend(subject, rng, breathing)
+    return AnalyticBackend(subject, rng, breathing, request.parameters)

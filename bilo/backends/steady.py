@@ -9,13 +9,13 @@ subject has been in it for a while).
 
 import numpy as np
 
-from bilo.backend import Backend, Breath, Mode, Setting, SubjectInfo, onset_of
+from bilo.backend import Backend, Breath, Mode, Setting, SubjectInfo
 from bilo.breath import BreathSensor, BreathSettings
 from bilo.errors import ConfigError
-from bilo.validation import check_range
+from bilo.parameters import ONSET, check_setting
 
 #: The onsets a landscape is defined on (the seed's mapped range).
-MAPPED_RANGE = (0.13, 0.58)
+MAPPED_RANGE = (ONSET.low, ONSET.high)
 
 
 class SteadyStateBackend(Backend):
@@ -43,17 +43,21 @@ class SteadyStateBackend(Backend):
         return self._info
 
     def set_mode(self, mode: Mode, setting: Setting | None = None) -> Setting | None:
-        p = None if setting is None else self._onset(setting)
+        p = None if setting is None else self._values(setting)
         if mode is Mode.POWERED and p is None:
-            raise ConfigError("a powered condition needs a setting with 'onset'")
+            raise ConfigError(f"a powered condition needs a setting of {list(self._parameters)}")
         self._enter(mode, p)
         return setting if mode is Mode.POWERED else None
 
     def apply(self, setting: Setting) -> Setting:
-        self._enter(Mode.POWERED, self._onset(setting))
+        self._enter(Mode.POWERED, self._values(setting))
         return setting
 
-    def _enter(self, mode: Mode, p: float | None) -> None:
+    @property
+    def _parameters(self) -> tuple[str, ...]:
+        return self._truth.parameters
+
+    def _enter(self, mode: Mode, p: tuple[float, ...] | None) -> None:
         self._gross = self._truth.gross(mode, p)
         if self._sensor is None:
             self._sensor = BreathSensor(self._breathing, self._rng, y0=self._gross)
@@ -66,13 +70,5 @@ class SteadyStateBackend(Backend):
             raise ConfigError("set a mode before asking for breaths")
         return self._sensor.breathe(self._steady)
 
-    def _onset(self, setting: Setting) -> float:
-        return mapped_onset(setting, f"the {self._name} backend")
-
-
-def mapped_onset(setting: Setting, who: str) -> float:
-    """The onset of a one-parameter setting, checked to lie in the mapped range."""
-    onset = onset_of(setting, who)
-    # Tolerance for settings such as 0.21 - 0.08, which is 0.12999999999999998 in floating point.
-    lo, hi = MAPPED_RANGE
-    return check_range("onset", onset, lo - 1e-9, hi + 1e-9)
+    def _values(self, setting: Setting) -> tuple[float, ...]:
+        return check_setting(setting, self._parameters, f"the {self._name} backend")

@@ -6,6 +6,8 @@ from pathlib import Path
 from bilo import plugins
 from bilo.errors import ConfigError
 from bilo.optimizers.koller import KollerSettings
+from bilo.parameters import CATALOGUE
+from bilo.session import PARAMETERS
 
 
 def add_backend(parser: argparse.ArgumentParser, default: str = "sim") -> None:
@@ -45,6 +47,27 @@ def add_optimizer(parser: argparse.ArgumentParser, *, several: bool = False) -> 
         default=default_minutes,
         help=f"session length (default {default_minutes:g}, the seed's t_end)",
     )
+
+
+def add_param(parser: argparse.ArgumentParser) -> None:
+    """`--param NAME ...`: the shaping parameters optimized."""
+    described = "; ".join(f"{p.name}: {p.description}" for p in CATALOGUE.values())
+    parser.add_argument(
+        "--param",
+        nargs="+",
+        choices=list(CATALOGUE),
+        default=list(PARAMETERS),
+        metavar="NAME",
+        help=f"shaping parameters to optimize, the others at their defaults ({described}; "
+        f"default: {' '.join(PARAMETERS)})",
+    )
+
+
+def format_setting(setting: dict[str, float] | None) -> str:
+    """A setting as ``onset 0.300, end 0.520``."""
+    if setting is None:
+        return "n/a"
+    return ", ".join(f"{name} {value:.3f}" for name, value in setting.items())
 
 
 def add_optimizer_options(parser: argparse.ArgumentParser) -> None:

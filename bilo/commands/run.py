@@ -11,8 +11,10 @@ from bilo.commands.common import (
     add_optimizer,
     add_optimizer_options,
     add_out,
+    add_param,
     add_rerun,
     format_p,
+    format_setting,
     parse_options,
 )
 from bilo.progress import Progress
@@ -23,6 +25,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     add_backend(parser)
     parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
     add_optimizer(parser)
+    add_param(parser)
     parser.add_argument(
         "--start", type=float, default=None, metavar="P", help="initial onset (default: random)"
     )
@@ -114,6 +117,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         out_dir=args.out,
         optimizer_options=options,
         backend_options={**parse_options(args.backend_opt, "--backend-opt"), **_rig_options(args)},
+        parameters=tuple(args.param),
     )
     return run(spec, progress, _rerun(args))
 
@@ -122,10 +126,26 @@ def summarize(r: Result) -> str:
     lines = [
         f"{r['optimizer']} on {r['backend']} subject {r['subject']}, {r['minutes']:g} min, "
         f"seed {r['seed']}",
-        f"  onset p: start {format_p(r['p_start'])} -> final {format_p(r['p_final'])} "
-        f"after {r['steps']} steps ({r['breaths']} breaths)",
     ]
-    if r["p_optimum"] is not None:
+    if len(r["parameters"]) > 1:
+        lines.append(
+            f"  setting: start {format_setting(r['setting_start'])} -> final "
+            f"{format_setting(r['setting_final'])} after {r['steps']} steps "
+            f"({r['breaths']} breaths)"
+        )
+        if r["setting_optimum"] is not None:
+            lines += [
+                f"  true optimum {format_setting(r['setting_optimum'])}: distance "
+                f"{r['setting_error']:.3f}",
+                f"  metabolic reduction reached {r['reduction_final_pct']:.1f}% "
+                f"of {r['reduction_optimal_pct']:.1f}% possible",
+            ]
+    else:
+        lines.append(
+            f"  onset p: start {format_p(r['p_start'])} -> final {format_p(r['p_final'])} "
+            f"after {r['steps']} steps ({r['breaths']} breaths)"
+        )
+    if r["p_optimum"] is not None and len(r["parameters"]) == 1:
         lines += [
             f"  true optimum {format_p(r['p_optimum'])} (SSCM cubic without noise "
             f"{format_p(r['p_optimum_sscm'])}): error {r['p_error']:.3f}",

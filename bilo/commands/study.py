@@ -9,6 +9,7 @@ from bilo.commands.common import (
     add_optimizer,
     add_optimizer_options,
     add_out,
+    add_param,
     parse_options,
 )
 from bilo.progress import Progress
@@ -19,6 +20,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     add_backend(parser)
     parser.add_argument("--subjects", type=int, default=8, help="subjects 0..N-1 (default 8)")
     add_optimizer(parser, several=True)
+    add_param(parser)
     parser.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: all cores)"
     )
@@ -52,6 +54,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         optimizer_options=parse_options(args.opt),
         backend_options=parse_options(args.backend_opt, "--backend-opt"),
         sscm=not args.no_sscm,
+        parameters=tuple(args.param),
     )
     return run_study(spec, progress)
 
@@ -66,21 +69,25 @@ def _kilo(value: float | None) -> float | None:
 
 def summarize(study: Result) -> str:
     days = " with an SSCM day per subject" if study["sscm"] else ""
+    several = len(study["parameters"]) > 1
+    # With several parameters the error is the distance to the optimum, in stride phase.
+    error = "setting_error" if several else "p_error"
+    label = "|setting - opt|" if several else "|p - true opt|"
     header = (
-        f"{'optimizer':<10} {'|p - true opt| mean +- sd':>25} {'median':>7} "
+        f"{'optimizer':<10} {label + ' mean +- sd':>25} {'median':>7} "
         f"{'|p - SSCM opt|':>15} {'reduction reached/possible %':>29} "
         f"{'tau s mean +- sd':>17} {'to 0.05 min':>11} {'regret kJ/kg':>12} {'wall s':>7}"
     )
     lines = [
         f"study: {study['subjects']} subjects on {study['backend']}, {study['minutes']:g} min, "
-        f"seed {study['seed']}{days}",
+        f"seed {study['seed']}, optimizing {' and '.join(study['parameters'])}{days}",
         header,
     ]
     for name, r in study["results"].items():
         lines.append(
             f"{name:<10} "
-            f"{_cell(r['p_error_mean'], '.3f'):>16} +- {_cell(r['p_error_sd'], '.3f'):<5} "
-            f"{_cell(r['p_error_median'], '.3f'):>7} "
+            f"{_cell(r[error + '_mean'], '.3f'):>16} +- {_cell(r[error + '_sd'], '.3f'):<5} "
+            f"{_cell(r[error + '_median'], '.3f'):>7} "
             f"{_cell(r['p_error_sscm_mean'], '.3f'):>8} +- {_cell(r['p_error_sscm_sd'], '.3f'):<5}"
             f"{_cell(r['reduction_final_mean'], '.1f'):>18} / "
             f"{_cell(r['reduction_optimal_mean'], '.1f'):<8} "

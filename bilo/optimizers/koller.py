@@ -35,6 +35,7 @@ from bilo.aic import aic, akaike_weights
 from bilo.errors import ConfigError
 from bilo.fit import Fit, fit_polynomial
 from bilo.optimizers.base import Optimizer, OptimizerRequest, StateValue, as_setting
+from bilo.parameters import END, ONSET
 from bilo.sensor import FloatArray, propagate
 from bilo.validation import check_int, check_range
 
@@ -71,10 +72,10 @@ class KollerSettings:
     alpha0: float = 0.05
     a0: float = 1.0
     w_thresh: float = 0.9
-    p_min: float = 0.21
-    p_max: float = 0.50
-    end_min: float = 0.38
-    end_max: float = 0.57
+    p_min: float = ONSET.bounds[0]
+    p_max: float = ONSET.bounds[1]
+    end_min: float = END.bounds[0]
+    end_max: float = END.bounds[1]
     tau_s: float = 42.0
 
     def __post_init__(self) -> None:
@@ -310,16 +311,24 @@ class KollerOptimizer(Optimizer):
 
 
 def window_estimate(
-    window: Sequence[Mapping[str, Any]], decision: Mapping[str, Any], tau_s: float
+    window: Sequence[Mapping[str, Any]],
+    decision: Mapping[str, Any],
+    tau_s: float,
+    parameters: Sequence[str] = ("onset",),
 ) -> FloatArray:
     """The linear model's breaths y_bar over an evaluation window, redrawn from the records.
 
     `window` are the window's breath records (``p_i``, ``h_s``), `decision` the record of the
-    breath that closed it (``lambda_0``, ``lambda_1``, ``y_bar_1``).
+    breath that closed it (``lambda_0``, ``lambda_1`` or ``lambda_1_<name>`` per parameter,
+    ``y_bar_1``).
     """
-    p = np.array([r["p_i"] for r in window], dtype=float)
+    p = np.array([np.atleast_1d(r["p_i"]) for r in window], dtype=float)
     h = np.array([r["h_s"] for r in window], dtype=float)
-    x_bar = decision["lambda_0"] + decision["lambda_1"] * p
+    if len(parameters) == 1:
+        slopes = np.array([decision["lambda_1"]], dtype=float)
+    else:
+        slopes = np.array([decision[f"lambda_1_{name}"] for name in parameters], dtype=float)
+    x_bar = decision["lambda_0"] + p @ slopes
     estimate: FloatArray = propagate(x_bar, h, tau_s, decision["y_bar_1"])
     return estimate
 

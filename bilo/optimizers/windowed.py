@@ -22,12 +22,14 @@ from numpy.typing import ArrayLike
 from bilo.errors import ConfigError
 from bilo.fit import fit_polynomial
 from bilo.optimizers.base import Optimizer, OptimizerRequest, StateValue, as_setting
+from bilo.parameters import CATALOGUE
 from bilo.sensor import FloatArray
 from bilo.validation import check_int, check_range, split_known
 
-#: Search bounds per shaping parameter when a run gives none: the seed's safety bounds on the
-#: onset (Koller et al. 2016, Sec. IV-C).
-DEFAULT_BOUNDS = {"onset": (0.21, 0.50)}
+#: Search bounds per shaping parameter when a run gives none (`bilo.parameters`).
+DEFAULT_BOUNDS = {name: parameter.bounds for name, parameter in CATALOGUE.items()}
+#: The options that override them.
+BOUND_OPTIONS = tuple(n for parameter in CATALOGUE.values() for n in parameter.option_names)
 # Two minutes of breaths at about 19 a minute: the condition length of Zhang et al. 2017 and
 # Ding et al. 2018.
 WINDOW_BREATHS = 38
@@ -49,16 +51,17 @@ class Bounds:
 
     @classmethod
     def of(cls, parameters: tuple[str, ...], options: Mapping[str, Any]) -> "Bounds":
-        """Bounds from ``p_min``/``p_max`` (the onset, as for the seed's optimizer) or the
-        defaults of `DEFAULT_BOUNDS`; `ConfigError` for a parameter with neither."""
+        """Bounds from ``p_min``/``p_max`` (the onset, as for the seed's optimizer),
+        ``<name>_min``/``<name>_max`` (the others) or the defaults of `DEFAULT_BOUNDS`;
+        `ConfigError` for a parameter with neither."""
         low, high = [], []
         for name in parameters:
             if name not in DEFAULT_BOUNDS:
                 raise ConfigError(f"no search bounds known for parameter {name!r}")
             lo, hi = DEFAULT_BOUNDS[name]
-            if name == "onset":
-                lo = float(options.get("p_min", lo))
-                hi = float(options.get("p_max", hi))
+            low_option, high_option = CATALOGUE[name].option_names
+            lo = float(options.get(low_option, lo))
+            hi = float(options.get(high_option, hi))
             check_range(f"{name} lower bound", lo, 0.0, 1.0)
             check_range(f"{name} upper bound", hi, 0.0, 1.0)
             if lo >= hi:
@@ -83,8 +86,9 @@ class Bounds:
 def split_options(
     options: Mapping[str, Any], own: tuple[str, ...], method: str
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(the method's own options, the bounds options p_min/p_max); unknown names are an error."""
-    return split_known(options, own, ("p_min", "p_max"), f"{method} setting")
+    """(the method's own options, the bounds options such as p_min/p_max); unknown names are an
+    error."""
+    return split_known(options, own, BOUND_OPTIONS, f"{method} setting")
 
 
 class WindowedOptimizer(Optimizer):

@@ -2,10 +2,12 @@
 
 Run after any change to the physics (tests/simulation/test_landscape.py says when they are stale):
 
-    python experiments/landscapes/ship.py                 # subjects 0-15, all cores
-    python experiments/landscapes/ship.py --subjects 8 --table
+    python experiments/landscapes/ship.py                 # 50 onset landscapes, 50 surfaces
+    python experiments/landscapes/ship.py --subjects 8 --surfaces 0 --table
 
-`--table` prints the Markdown table of the landscapes (README.md here holds the last one).
+`--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
+(onset, end) surfaces of subjects 0..M-1; `--table` prints the Markdown tables (README.md here
+holds the last ones).
 """
 
 import argparse
@@ -17,15 +19,17 @@ import numpy as np
 
 from bilo import records
 from sim import landscape
-from sim.landscape import Landscape, LandscapeConfig
+from sim.landscape import Config, Landscape, LandscapeConfig, Measured, Surface, SurfaceConfig
 from sim.subjects import subject
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
 
 
-def measure(number: int) -> Landscape:
-    found = landscape.find(number)
-    return found if found is not None else landscape.compute(subject(number))
+def measure(job: tuple[int, bool]) -> Measured:
+    number, surface = job
+    if surface:
+        return landscape.load_surface(subject(number))
+    return landscape.load(subject(number))
 
 
 def table(landscapes: list[Landscape]) -> str:
@@ -46,23 +50,59 @@ def table(landscapes: list[Landscape]) -> str:
     return "\n".join(lines)
 
 
+def surface_table(surfaces: list[Surface]) -> str:
+    lines = [
+        "| subject | unpowered net W/kg | min net W/kg | optimum (onset, end) | depth % "
+        "| onset optimum at end 0.65 |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for surface in surfaces:
+        truth = surface.truth()
+        _, _, z = surface.smooth().grid(0.005)
+        edge = surface.smooth()(np.column_stack([np.linspace(0.13, 0.58, 451), np.full(451, 0.65)]))
+        lines.append(
+            f"| {surface.subject} | {surface.unpowered_net_w_per_kg:.2f} | {z.min():.2f} | "
+            f"({truth.optimum[0]:.3f}, {truth.optimum[1]:.3f}) | "
+            f"{100 * (z.max() - z.min()) / z.max():.1f} | "
+            f"{np.linspace(0.13, 0.58, 451)[int(np.argmin(edge))]:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def ship(kind: str, found: list[Measured], config: Config) -> None:
+    for old in PACKAGE_DIR.glob(f"{kind}-*.json"):
+        old.unlink()
+    key = landscape.code_key(config)
+    for item in found:
+        assert item.key == key
+        records.write_json(PACKAGE_DIR / landscape.file_name(item.subject, config), item.to_json())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--subjects", type=int, default=16)
+    parser.add_argument("--subjects", type=int, default=50)
+    parser.add_argument("--surfaces", type=int, default=50)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
+    # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
+    jobs = [
+        (n, surface)
+        for n in range(max(args.subjects, args.surfaces))
+        for surface, count in ((True, args.surfaces), (False, args.subjects))
+        if n < count
+    ]
     with ProcessPoolExecutor(args.workers) as pool:
-        landscapes = list(pool.map(measure, range(args.subjects)))
+        found = list(pool.map(measure, jobs))
+    landscapes = [f for f in found if isinstance(f, Landscape)]
+    surfaces = [f for f in found if isinstance(f, Surface)]
     PACKAGE_DIR.mkdir(exist_ok=True)
-    for old in PACKAGE_DIR.glob("subject-*.json"):
-        old.unlink()
-    key = landscape.code_key(LandscapeConfig())
-    for ls in landscapes:
-        assert ls.key == key
-        records.write_json(PACKAGE_DIR / f"subject-{ls.subject:04d}.json", ls.to_json())
+    ship("subject", list(landscapes), LandscapeConfig())
+    ship("surface", list(surfaces), SurfaceConfig())
     if args.table:
         print(table(landscapes))
+        print()
+        print(surface_table(surfaces))
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from bilo.errors import RunError
 from bilo.hardware import protocol as proto
 from bilo.hardware.backend import RIG_LOG
 from bilo.hardware.emulator import FaultPlan
-from bilo.session import RunSpec, resume, run, safety_bounds, start_setting
+from bilo.session import RunSpec, resume, run, search_bounds, start_setting
 
 BILO = str(Path(sys.executable).with_name("bilo"))
 # Watchdogs on a scale that a sped-up emulator exercises in seconds of wall time.
@@ -41,7 +41,7 @@ def _spec(emu, subject, seed, minutes, out, backend="analytic", **rig):
         subject=subject,
         seed=seed,
         minutes=minutes,
-        start=start_setting(direct),
+        start=start_setting(direct)[0],
         tau_s=emu.backend.subject.tau_s,
         out_dir=out,
         backend_options={"port": emu.device, "breaths": emu.url, "mass_kg": emu.mass_kg, **rig},
@@ -98,7 +98,8 @@ def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp
     # The 200-subject analytic study's 95th percentile of |p_final - p_optimum| for one run is
     # 0.158 (experiments/analytic_validation): one run is held to that bound, from the best
     # setting it may reach (this subject's optimum, 0.13, lies below the safety bounds).
-    low, high = safety_bounds(RunSpec())
+    bounds = search_bounds(RunSpec())
+    low, high = bounds.low[0], bounds.high[0]
     reachable = min(max(direct["p_optimum"], low), high)
     assert abs(hw["p_final"] - reachable) <= 0.16
     assert emu.board_mode is proto.BoardMode.UNPOWERED

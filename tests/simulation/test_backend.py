@@ -107,3 +107,29 @@ def test_surrogate_is_the_same_subject_without_physics(terrain, monkeypatch):
     noise_sd = (terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg) / subject(0).snr
     assert y[200:].mean() == pytest.approx(expected, abs=4 * noise_sd / np.sqrt(y.size - 200))
     assert y.std() == pytest.approx(noise_sd, rel=0.05)
+
+
+def test_two_parameters_reach_the_device_and_the_surrogate_uses_the_surface(
+    terrain, surface, monkeypatch
+):
+    person = subject(0)
+    breathing = BreathSettings(tau_s=person.tau_s, noise_sd=0.0)
+    backend = SimBackend(
+        person, terrain, breathing, np.random.default_rng(0), truth=surface.truth()
+    )
+    backend.set_mode(Mode.POWERED, {"onset": 0.2, "end": 0.45})
+    controller = backend.walker.device.controller
+    assert (controller.p, controller.end) == (0.2, 0.45)
+    backend.next_breath()
+    backend.apply({"onset": 0.25, "end": 0.5})
+    assert (controller.p, controller.end) == (0.25, 0.5)
+    with pytest.raises(ConfigError, match=r"takes the parameters \['onset', 'end'\]"):
+        backend.apply({"onset": 0.25})
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
+    monkeypatch.setattr(surrogate, "truth_of", lambda person, terrain, names: surface.truth())
+    cheap = surrogate.create(BackendRequest(subject=0, seed=1, parameters=("onset", "end")))
+    cheap.set_mode(Mode.POWERED, {"onset": 0.2, "end": 0.5})
+    y = np.array([cheap.next_breath().y for _ in range(2000)])
+    expected = surface.truth().gross(Mode.POWERED, (0.2, 0.5))
+    noise_sd = (terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg) / person.snr
+    assert y[200:].mean() == pytest.approx(expected, abs=4 * noise_sd / np.sqrt(y.size - 200))

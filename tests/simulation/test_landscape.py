@@ -1,13 +1,17 @@
 """Landscapes: the grid, the smoothing, the cache, and a short measured one."""
 
 import json
+import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from bilo.errors import ConfigError
+from bilo.parameters import END, ONSET
 from sim import landscape
-from sim.landscape import Landscape, LandscapeConfig, SmoothCost
+from sim.landscape import Landscape, LandscapeConfig, Surface, SurfaceConfig
+from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import subject
 
 SHIPPED_SUBJECTS = range(16)
@@ -74,11 +78,64 @@ def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path
     assert best <= float(truth.net_cost(np.array(first.p)).min()) + 1e-9
 
 
-def test_shipped_landscapes_are_current():
-    """The package's landscapes were computed by the present physics (else CI recomputes them)."""
-    key = landscape.code_key(LandscapeConfig())
-    stale = [n for n in SHIPPED_SUBJECTS if landscape.shipped(n, key) is None]
+@pytest.mark.parametrize("config", [LandscapeConfig(), SurfaceConfig()], ids=["1-D", "2-D"])
+def test_shipped_landscapes_are_current(config):
+    """The package's landscapes and surfaces were computed by the present physics (else CI
+    recomputes them)."""
+    key = landscape.code_key(config)
+    stale = [n for n in SHIPPED_SUBJECTS if landscape.shipped(n, key, config) is None]
     assert not stale, (
-        f"shipped landscapes of subjects {stale} are missing or stale: "
+        f"shipped {type(config).__name__} of subjects {stale} are missing or stale: "
         "run python experiments/landscapes/ship.py"
     )
+
+
+def test_a_surface_walks_where_the_valve_opens_and_is_unpowered_elsewhere(surface, terrain):
+    assert surface.onset == (0.13, 0.355, 0.58) and surface.end == (0.3, 0.475, 0.65)
+    cost = np.array(surface.net_w_per_kg)
+    torque = np.array(surface.exo_peak_torque_nm_per_kg)
+    # End at or before the onset: the valve never opens, the walk is the unpowered one.
+    for i, j in ((1, 0), (2, 0), (2, 1)):
+        assert cost[i, j] == surface.unpowered_net_w_per_kg and torque[i, j] == 0.0
+    # At 0.58 the valve's window to toe off (about 0.56) is empty whatever the end: unpowered
+    # walking, the same deterministic walk.
+    assert cost[2, 2] == pytest.approx(surface.unpowered_net_w_per_kg, rel=1e-9)
+    # An end after toe off changes nothing: the onset landscape's walks at the same onsets.
+    one = dict(zip(terrain.p, terrain.net_w_per_kg, strict=True))
+    assert cost[0, 2] == pytest.approx(one[0.13], rel=1e-9)
+    # The device pulls where its window is open.
+    assert torque[0, 1] > 0.3 and torque[0, 2] > 0.3
+    # Under these short walks one point falls once and stands on its second walk (a later
+    # switch-on): every point has a cost, and the fall is on record.
+    assert np.isfinite(cost).all() and np.array(surface.falls).max() <= landscape.RETRIES
+    assert surface.unpowered_falls == 0
+    back = Surface.from_json(json.loads(json.dumps(surface.to_json())))
+    assert back == surface
+
+
+def test_a_point_where_every_walk_fell_is_null_and_left_out(surface):
+    net = [list(row) for row in surface.net_w_per_kg]
+    net[0][1] = math.nan
+    holed = replace(surface, net_w_per_kg=tuple(tuple(row) for row in net))
+    record = holed.to_json()
+    assert record["net_w_per_kg"][0][1] is None
+    again = Surface.from_json(json.loads(json.dumps(record)))
+    assert math.isnan(again.net_w_per_kg[0][1])
+    assert np.isfinite(again.smooth()([[0.13, 0.475]])).all()
+
+
+def test_smooth_surface_follows_a_bowl_through_a_hole():
+    x = np.round(np.linspace(0.13, 0.58, 7), 6)
+    y = np.round(np.linspace(0.30, 0.65, 8), 6)
+    gx, gy = np.meshgrid(x, y, indexing="ij")
+    true = 8.0 + 3.0 * (gx - 0.2) ** 2 + 10.0 * (gy - 0.55) ** 2
+    noisy = true + np.random.default_rng(0).normal(0.0, 0.05, true.shape)
+    noisy[0, 2] = math.nan
+    smooth = SmoothSurface((tuple(x), tuple(y)), noisy, np.full(true.shape, 0.05), (ONSET, END))
+    # The discrepancy principle: residuals as large as the noise, no larger.
+    fitted = smooth(np.column_stack([gx.ravel(), gy.ravel()])).reshape(true.shape)
+    valid = np.isfinite(noisy)
+    assert np.sqrt(np.mean((fitted - noisy)[valid] ** 2)) == pytest.approx(0.05, rel=0.05)
+    assert fitted[0, 2] == pytest.approx(true[0, 2], abs=0.1)
+    onset, end = smooth.minimiser()
+    assert abs(onset - 0.2) < 0.03 and abs(end - 0.55) < 0.02
