@@ -12,21 +12,31 @@ the landscape does not depend on the order of conditions:
 3. ``measure_s`` scored, in ``chunks`` equal parts whose spread gives the standard error of the
    mean (the gait's stride-to-stride variability: the landscape's only noise).
 
+A walk that falls is walked again (up to `RETRIES` times), the device switched on
+`RETRY_SHIFT_S` later each time, so at another moment of the stride, as a lab repeats a
+condition in which its subject stumbled; the falls are counted per point and kept with the
+landscape, so nobody mistakes a setting that trips the walker for a safe one. A point where
+every walk fell has no cost (NaN; null in the JSON) and the smoothing leaves it out.
+
 Unpowered walking is measured the same way with the device worn at its OFF pressure (it never
 pulls); its scored strides give the subject's unassisted peak ankle moment. Every walk wears the
 device (`sim.exo`, sized by its own rules), unpowered through the warm-up.
 
-The measured points are smoothed with a cubic smoothing spline (scipy's
-``make_smoothing_spline``, smoothing chosen by generalised cross-validation; equal weights, as
-the standard errors from a few chunks are themselves too uncertain to weight by), which is the
+The measured points are smoothed (`sim.smoothing.SmoothCost`, a smoothing spline), which is the
 `GroundTruth`'s net cost; its minimiser on the mapped range is the subject's true optimum
-``p_optimum``. Nothing in the metabolic model knows p: the shape
-comes from how the person's own joint work changes with the device's timing.
+``p_optimum``. Nothing in the metabolic model knows p: the shape comes from how the person's
+own joint work changes with the device's timing.
 
 Computed landscapes are cached by subject and by a key of everything that shapes them (the sim
 sources, the model files, MuJoCo's version and the `LandscapeConfig`), so any change to the
 physics computes them anew; the landscapes shipped in the package are used when their key
 matches.
+
+Two parameters (`Surface`): the onset and the actuation end (`bilo.parameters`) on a coarser
+grid of both, each point a walk as above. Points whose end is at or before the onset are not
+walked: the valve never opens there, so the walk is the unpowered one, point for point (the
+walker is deterministic), and its cost is the unpowered cost. The surface is smoothed by
+`sim.smoothing.SmoothSurface`, its minimiser the true optimum (onset, end).
 """
 
 import hashlib
@@ -36,23 +46,23 @@ import os
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
-from numpy.typing import ArrayLike
-from scipy.interpolate import make_smoothing_spline
 
 from bilo import records
 from bilo.backend import GroundTruth
 from bilo.backends.steady import MAPPED_RANGE
 from bilo.errors import RunError
+from bilo.parameters import END, ONSET
 from bilo.progress import Progress
 from bilo.sensor import FloatArray
 from bilo.validation import check_int, check_range
 from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.metabolics import MetabolicConfig
+from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import Subject
 from sim.walker import Walker, WalkerConfig
 
@@ -65,13 +75,16 @@ _NOT_PHYSICS = frozenset(
         "eventcheck.py",
         "gym_env.py",
         "recording.py",
+        "smoothing.py",
         "surrogate.py",
         "walk.py",
     }
 )
 SHIPPED = "landscapes"
 TICKS_PER_CHUNK = 250
-OPTIMUM_RESOLUTION = 0.001
+#: Walks of a point after a fall, each switching the device on RETRY_SHIFT_S later.
+RETRIES = 3
+RETRY_SHIFT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -123,6 +136,8 @@ class Landscape:
         standing_w_per_kg: gross standing cost.
         peak_ankle_moment_nm_per_kg: the unassisted peak biological ankle moment (unpowered).
         exo_peak_torque_nm_per_kg: the device's mean peak torque per stride at each onset.
+        falls: the walks that fell before each onset's scored walk (module docstring).
+        unpowered_falls: the same for the unpowered walk.
     """
 
     subject: int
@@ -135,6 +150,8 @@ class Landscape:
     standing_w_per_kg: float
     peak_ankle_moment_nm_per_kg: float
     exo_peak_torque_nm_per_kg: tuple[float, ...]
+    falls: tuple[int, ...]
+    unpowered_falls: int
 
     def smooth(self) -> "SmoothCost":
         return SmoothCost(self.p, self.net_w_per_kg)
@@ -149,40 +166,121 @@ class Landscape:
         )
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        data = asdict(self)
+        for name in ("net_w_per_kg", "sem_w_per_kg", "exo_peak_torque_nm_per_kg"):
+            # JSON has no NaN: a point where every walk fell is null.
+            data[name] = [None if math.isnan(v) else v for v in data[name]]
+        return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "Landscape":
         fields = dict(data)
         for name in ("p", "net_w_per_kg", "sem_w_per_kg", "exo_peak_torque_nm_per_kg"):
-            fields[name] = tuple(float(v) for v in fields[name])
+            fields[name] = tuple(math.nan if v is None else float(v) for v in fields[name])
+        fields["falls"] = tuple(int(v) for v in fields["falls"])
         return cls(**fields)
 
 
-class SmoothCost:
-    """The smoothing spline through a landscape's points: net cost (W/kg) at any onset."""
+@dataclass(frozen=True)
+class SurfaceConfig:
+    """How a two-parameter landscape (onset by actuation end) is measured.
 
-    def __init__(self, p: tuple[float, ...], cost: tuple[float, ...]) -> None:
-        self._spline = make_smoothing_spline(np.asarray(p), np.asarray(cost))
+    Attributes:
+        onset_step: spacing of the onsets on [0.13, 0.58] (0.075: 7 onsets).
+        end_step: spacing of the ends on [0.30, 0.65] (0.05: 8 ends).
+        walks: how each point is walked and scored (its `grid_step` is not used).
+    """
 
-    def __call__(self, p: ArrayLike) -> FloatArray:
-        value: FloatArray = np.asarray(self._spline(np.asarray(p, dtype=float)), dtype=float)
-        return value
+    onset_step: float = 0.075
+    end_step: float = 0.05
+    walks: LandscapeConfig = field(default_factory=LandscapeConfig)
 
-    def minimiser(self) -> float:
-        lo, hi = MAPPED_RANGE
-        grid = np.linspace(lo, hi, round((hi - lo) / OPTIMUM_RESOLUTION) + 1)
-        return float(np.round(grid[int(np.argmin(self(grid)))], 6))
+    def __post_init__(self) -> None:
+        check_range("onset_step", self.onset_step, 0.01, 0.225)
+        check_range("end_step", self.end_step, 0.01, 0.175)
 
-    def interior_minima(self) -> int:
-        """Local minima of the curve strictly inside the mapped range."""
-        lo, hi = MAPPED_RANGE
-        x = self(np.linspace(lo, hi, 1001))
-        d = np.diff(x)
-        return int(np.sum((d[:-1] < 0) & (d[1:] >= 0)))
+    def axes(self) -> tuple[FloatArray, FloatArray]:
+        axes = []
+        for parameter, step in ((ONSET, self.onset_step), (END, self.end_step)):
+            count = round((parameter.high - parameter.low) / step)
+            axes.append(np.round(np.linspace(parameter.low, parameter.high, count + 1), 6))
+        return axes[0], axes[1]
 
 
-def code_key(config: LandscapeConfig) -> str:
+@dataclass(frozen=True)
+class Surface:
+    """One subject's measured two-parameter landscape (W/kg net unless said otherwise).
+
+    Attributes:
+        subject: subject number.
+        key: the cache key it was computed under (`code_key`).
+        onset, end: the grid's axes.
+        net_w_per_kg: steady-state net cost, one row per onset, one column per end.
+        sem_w_per_kg: its standard error.
+        exo_peak_torque_nm_per_kg: the device's mean peak torque per stride at each point.
+        falls: the walks that fell before each point's scored walk.
+        unpowered_falls: the same for the unpowered walk.
+        unpowered_net_w_per_kg, unpowered_sem_w_per_kg, standing_w_per_kg: as in `Landscape`.
+    """
+
+    subject: int
+    key: str
+    onset: tuple[float, ...]
+    end: tuple[float, ...]
+    net_w_per_kg: tuple[tuple[float, ...], ...]
+    sem_w_per_kg: tuple[tuple[float, ...], ...]
+    exo_peak_torque_nm_per_kg: tuple[tuple[float, ...], ...]
+    falls: tuple[tuple[int, ...], ...]
+    unpowered_falls: int
+    unpowered_net_w_per_kg: float
+    unpowered_sem_w_per_kg: float
+    standing_w_per_kg: float
+
+    def smooth(self) -> SmoothSurface:
+        return SmoothSurface(
+            (self.onset, self.end),
+            np.array(self.net_w_per_kg),
+            np.array(self.sem_w_per_kg),
+            (ONSET, END),
+        )
+
+    def truth(self) -> GroundTruth:
+        cost = self.smooth()
+        optimum = cost.minimiser()
+        return GroundTruth(
+            net_cost=cost,
+            standing_w_per_kg=self.standing_w_per_kg,
+            unpowered_net_w_per_kg=self.unpowered_net_w_per_kg,
+            p_optimum=optimum[0],
+            parameters=(ONSET.name, END.name),
+            optimum=optimum,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        for name in ("net_w_per_kg", "sem_w_per_kg", "exo_peak_torque_nm_per_kg"):
+            # JSON has no NaN: a point where every walk fell is null.
+            data[name] = [[None if math.isnan(v) else v for v in row] for row in data[name]]
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "Surface":
+        fields = dict(data)
+        for name in ("onset", "end"):
+            fields[name] = tuple(float(v) for v in fields[name])
+        for name in ("net_w_per_kg", "sem_w_per_kg", "exo_peak_torque_nm_per_kg"):
+            fields[name] = tuple(
+                tuple(math.nan if v is None else float(v) for v in row) for row in fields[name]
+            )
+        fields["falls"] = tuple(tuple(int(v) for v in row) for row in fields["falls"])
+        return cls(**fields)
+
+
+Measured = Landscape | Surface
+Config = LandscapeConfig | SurfaceConfig
+
+
+def code_key(config: Config) -> str:
     """A digest of everything that shapes a landscape: sources, models, MuJoCo, the config."""
     digest = hashlib.sha256()
     package = resources.files("sim")
@@ -193,6 +291,7 @@ def code_key(config: LandscapeConfig) -> str:
         if entry.name.endswith(".xml"):
             digest.update(entry.name.encode() + b"\0" + entry.read_bytes())
     digest.update(mujoco.__version__.encode())
+    digest.update(type(config).__name__.encode())
     digest.update(json.dumps(asdict(config), sort_keys=True).encode())
     return digest.hexdigest()[:16]
 
@@ -205,36 +304,50 @@ def default_cache_dir() -> Path:
     return Path(base) / "bilo"
 
 
-def _file_name(subject: int) -> str:
-    return f"subject-{subject:04d}.json"
+def file_name(subject: int, config: Config) -> str:
+    """The file a subject's landscape of this kind is shipped and cached as."""
+    kind = "surface" if isinstance(config, SurfaceConfig) else "subject"
+    return f"{kind}-{subject:04d}.json"
 
 
-def shipped(subject: int, key: str) -> Landscape | None:
+def _parse(data: dict[str, Any], config: Config) -> Measured:
+    if isinstance(config, SurfaceConfig):
+        return Surface.from_json(data)
+    return Landscape.from_json(data)
+
+
+def shipped(subject: int, key: str, config: Config | None = None) -> Measured | None:
     """The landscape shipped in the package for `subject`, if it was computed under `key`."""
+    config = config or LandscapeConfig()
     # One segment at a time: an editable install's package may be a MultiplexedPath, whose
     # joinpath takes one.
-    entry = resources.files("sim") / SHIPPED / _file_name(subject)
+    entry = resources.files("sim") / SHIPPED / file_name(subject, config)
     if not entry.is_file():
         return None
-    landscape = Landscape.from_json(json.loads(entry.read_text()))
-    return landscape if landscape.key == key else None
+    data = json.loads(entry.read_text())
+    # The key first: a file of older code may not even parse as this code's landscape.
+    return _parse(data, config) if data.get("key") == key else None
 
 
-def cached_path(subject: int, key: str, cache_dir: Path | None = None) -> Path:
+def cached_path(
+    subject: int, key: str, cache_dir: Path | None = None, config: Config | None = None
+) -> Path:
     """Where the landscape of `subject` computed under `key` is cached."""
-    return (cache_dir or default_cache_dir()) / "landscapes" / key / _file_name(subject)
+    name = file_name(subject, config or LandscapeConfig())
+    return (cache_dir or default_cache_dir()) / "landscapes" / key / name
 
 
 def find(
-    subject: int, config: LandscapeConfig | None = None, cache_dir: Path | None = None
-) -> Landscape | None:
+    subject: int, config: Config | None = None, cache_dir: Path | None = None
+) -> Measured | None:
     """The subject's landscape if shipped or cached under the present code, else None."""
-    key = code_key(config or LandscapeConfig())
-    found = shipped(subject, key)
+    config = config or LandscapeConfig()
+    key = code_key(config)
+    found = shipped(subject, key, config)
     if found is not None:
         return found
-    path = cached_path(subject, key, cache_dir)
-    return Landscape.from_json(json.loads(path.read_text())) if path.exists() else None
+    path = cached_path(subject, key, cache_dir, config)
+    return _parse(json.loads(path.read_text()), config) if path.exists() else None
 
 
 def load(
@@ -244,16 +357,39 @@ def load(
     progress: Progress | None = None,
 ) -> Landscape:
     """The subject's landscape: shipped, else cached, else computed (and cached)."""
-    config = config or LandscapeConfig()
+    found = _load(subject, config or LandscapeConfig(), cache_dir, progress)
+    assert isinstance(found, Landscape)
+    return found
+
+
+def load_surface(
+    subject: Subject,
+    config: SurfaceConfig | None = None,
+    cache_dir: Path | None = None,
+    progress: Progress | None = None,
+) -> Surface:
+    """The subject's two-parameter landscape: shipped, else cached, else computed (and cached)."""
+    found = _load(subject, config or SurfaceConfig(), cache_dir, progress)
+    assert isinstance(found, Surface)
+    return found
+
+
+def _load(
+    subject: Subject, config: Config, cache_dir: Path | None, progress: Progress | None
+) -> Measured:
     found = find(subject.number, config, cache_dir)
     if found is not None:
         return found
     key = code_key(config)
-    landscape = compute(subject, config, key, progress)
-    path = cached_path(subject.number, key, cache_dir)
+    measured: Measured
+    if isinstance(config, SurfaceConfig):
+        measured = compute_surface(subject, config, key, progress)
+    else:
+        measured = compute(subject, config, key, progress)
+    path = cached_path(subject.number, key, cache_dir, config)
     path.parent.mkdir(parents=True, exist_ok=True)
-    records.write_json(path, landscape.to_json())
-    return landscape
+    records.write_json(path, measured.to_json())
+    return measured
 
 
 def compute(
@@ -267,63 +403,140 @@ def compute(
     grid = config.grid()
     if progress is not None:
         progress.start(f"landscape of subject {subject.number}", grid.size + 1, "walks")
-    unpowered, unpowered_sem, peak, _ = _walk(subject, config, None)
-    cost, sem, device = [], [], []
+    unpowered = _walk(subject, config, None)
+    points = []
     for done, p in enumerate(grid, start=1):
         if progress is not None:
             progress.update(done)
-        mean, se, _, exo_peak = _walk(subject, config, float(p))
-        cost.append(mean)
-        sem.append(se)
-        device.append(exo_peak)
+        points.append(_walk(subject, config, float(p)))
     if progress is not None:
         progress.finish()
     return Landscape(
         subject=subject.number,
         key=key or code_key(config),
         p=tuple(float(p) for p in grid),
-        net_w_per_kg=tuple(cost),
-        sem_w_per_kg=tuple(sem),
-        unpowered_net_w_per_kg=unpowered,
-        unpowered_sem_w_per_kg=unpowered_sem,
+        net_w_per_kg=tuple(point.net for point in points),
+        sem_w_per_kg=tuple(point.sem for point in points),
+        unpowered_net_w_per_kg=unpowered.net,
+        unpowered_sem_w_per_kg=unpowered.sem,
         standing_w_per_kg=MetabolicConfig().standing_w_per_kg,
-        peak_ankle_moment_nm_per_kg=peak,
-        exo_peak_torque_nm_per_kg=tuple(device),
+        peak_ankle_moment_nm_per_kg=unpowered.peak_moment,
+        exo_peak_torque_nm_per_kg=tuple(point.exo_peak for point in points),
+        falls=tuple(point.falls for point in points),
+        unpowered_falls=unpowered.falls,
     )
 
 
+def compute_surface(
+    subject: Subject,
+    config: SurfaceConfig | None = None,
+    key: str | None = None,
+    progress: Progress | None = None,
+) -> Surface:
+    """Walk the subject unpowered and at every (onset, end) of the grid with end > onset."""
+    config = config or SurfaceConfig()
+    onsets, ends = config.axes()
+    points = [(float(p), float(e)) for p in onsets for e in ends]
+    if progress is not None:
+        walked = sum(e > p for p, e in points)
+        progress.start(f"surface of subject {subject.number}", walked + 1, "walks")
+    unpowered = _walk(subject, config.walks, None)
+    walks = {}
+    for p, e in points:
+        if e > p:
+            walks[p, e] = _walk(subject, config.walks, p, e)
+            if progress is not None:
+                progress.update(len(walks))
+    if progress is not None:
+        progress.finish()
+    # The valve never opens where the end comes first: the unpowered walk (no device torque).
+    empty = unpowered._replace(exo_peak=0.0)
+
+    def table(column: int) -> tuple[tuple[Any, ...], ...]:
+        return tuple(
+            tuple(walks.get((float(p), float(e)), empty)[column] for e in ends) for p in onsets
+        )
+
+    return Surface(
+        subject=subject.number,
+        key=key or code_key(config),
+        onset=tuple(float(p) for p in onsets),
+        end=tuple(float(e) for e in ends),
+        net_w_per_kg=table(0),
+        sem_w_per_kg=table(1),
+        exo_peak_torque_nm_per_kg=table(3),
+        falls=table(4),
+        unpowered_falls=unpowered.falls,
+        unpowered_net_w_per_kg=unpowered.net,
+        unpowered_sem_w_per_kg=unpowered.sem,
+        standing_w_per_kg=MetabolicConfig().standing_w_per_kg,
+    )
+
+
+class _Point(NamedTuple):
+    net: float
+    sem: float
+    peak_moment: float
+    exo_peak: float
+    falls: int
+
+
 def _walk(
-    subject: Subject, config: LandscapeConfig, p: float | None
-) -> tuple[float, float, float, float]:
-    """(mean net W/kg, its standard error, peak ankle moment and device torque N m/kg)."""
+    subject: Subject, config: LandscapeConfig, p: float | None, end: float | None = None
+) -> _Point:
+    """One point, walked again with the device switched on later after each fall (module
+    docstring); NaN costs if every walk fell, except unpowered (`RunError`: no landscape)."""
+    for falls in range(RETRIES + 1):
+        try:
+            point = _walk_once(subject, config, p, end, falls * RETRY_SHIFT_S)
+            return point._replace(falls=falls)
+        except _Fell:
+            continue
+    if p is None:
+        raise RunError(
+            f"subject {subject.number} fell in all {RETRIES + 1} unpowered walks while its "
+            "landscape was measured"
+        )
+    return _Point(math.nan, math.nan, math.nan, math.nan, RETRIES + 1)
+
+
+class _Fell(Exception):
+    pass
+
+
+def _walk_once(
+    subject: Subject,
+    config: LandscapeConfig,
+    p: float | None,
+    end: float | None,
+    shift_s: float,
+) -> _Point:
     walker = Walker(subject, WalkerConfig(), exo=config.exo)
-    _advance(walker, config.warmup_s, p)
+    switch_on = config.warmup_s + shift_s
+    _advance(walker, switch_on)
     if p is not None:
-        walker.set_device("powered", p)
-    scored_from = config.warmup_s + config.settle_s
-    _advance(walker, scored_from, p)
+        walker.set_device("powered", p, end)
+    scored_from = switch_on + config.settle_s
+    _advance(walker, scored_from)
     chunk_s = config.measure_s / config.chunks
     means = []
     for k in range(1, config.chunks + 1):
         walker.metabolics.reset_totals()
-        _advance(walker, scored_from + k * chunk_s, p)
+        _advance(walker, scored_from + k * chunk_s)
         means.append(walker.metabolics.net_w_per_kg())
     gait = summarize(walker.gait.window(scored_from), subject.body.mass_kg)
     se = float(np.std(means, ddof=1) / math.sqrt(len(means)))
-    return (
+    return _Point(
         float(np.mean(means)),
         se,
         gait.peak_ankle_moment_nm_per_kg,
         gait.exo_peak_torque_nm_per_kg,
+        0,
     )
 
 
-def _advance(walker: Walker, until: float, p: float | None) -> None:
+def _advance(walker: Walker, until: float) -> None:
     while walker.time < until - 1e-9:
         walker.step(TICKS_PER_CHUNK)
         if walker.fell:
-            setting = "unpowered" if p is None else f"p = {p:.3f}"
-            raise RunError(
-                f"subject {walker.subject.number} fell at {walker.time:.1f} s ({setting}) while "
-                "its landscape was measured"
-            )
+            raise _Fell
