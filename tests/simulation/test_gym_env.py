@@ -60,7 +60,27 @@ def test_same_seed_same_episode(surrogate_of):
 def test_bad_arguments_are_config_errors():
     with pytest.raises(ConfigError, match="backend"):
         ExoWalkEnv(backend="analytic")
-    with pytest.raises(ConfigError, match="start"):
+    with pytest.raises(ConfigError, match=r"onset must be in \[0.13, 0.58\]"):
         ExoWalkEnv(start=0.9)
+    with pytest.raises(ConfigError, match="one value per parameter"):
+        ExoWalkEnv(start=0.3, parameters=("onset", "end"))
+    with pytest.raises(ConfigError, match="must include the onset"):
+        ExoWalkEnv(parameters=("end",))
     with pytest.raises(ConfigError, match="reset"):
         ExoWalkEnv().step(np.array([0.3], dtype=np.float32))
+
+
+def test_two_parameters_act_on_onset_and_end(terrain, surface, monkeypatch):
+    from sim import surrogate
+
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
+    monkeypatch.setattr(surrogate, "truth_of", lambda person, terrain, names: surface.truth())
+    env = ExoWalkEnv(subjects=(0,), minutes=1.0, parameters=("onset", "end"))
+    check_env(env)
+    assert env.action_space.shape == (2,) and env.observation_space.shape == (4,)
+    np.testing.assert_allclose(env.action_space.high, [0.58, 0.65])
+    env.reset(seed=1)
+    observation, _, _, _, info = env.step(np.array([0.2, 0.5], dtype=np.float32))
+    np.testing.assert_allclose(observation[2:], [0.2, 0.5], atol=1e-6)
+    assert info["net_cost_true"] == pytest.approx(float(surface.truth().cost([0.2, 0.5])[0]))
+    assert info["optimum"] == surface.truth().optimum
