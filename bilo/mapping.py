@@ -30,7 +30,7 @@ def sscm_day(
     rng: np.random.Generator,
     out_dir: Path,
     *,
-    tau_conditions: str = "powered",
+    tau_conditions: str = "all",
     progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Run the seed's SSCM protocol on `backend`, record it in `out_dir`, and analyse it."""

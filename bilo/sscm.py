@@ -7,8 +7,13 @@ summarised by the mean of its last 3 minutes of breaths; a cubic fitted to the n
 gives the landscape, its minimum on the mapped range the ground-truth optimum.
 
 The subject's tau and :math:`\bar y_1` (eq. 14) minimise
-:math:`\sum_i (\hat y_i - \bar y_i)^2` over the powered conditions, where :math:`\bar y` follows
-eq. 1 driven by each breath's condition mean, from a free first value :math:`\bar y_1`.
+:math:`\sum_i (\hat y_i - \bar y_i)^2`, where :math:`\bar y` follows eq. 1 driven by each
+breath's condition mean, from a free first value :math:`\bar y_1`. The seed sums over the
+powered conditions; we sum over the whole protocol by default, standing and unpowered walking
+included. Their step (several W/kg, against the powered conditions' differences of about one)
+carries most of what the protocol knows about tau: at SNR 4, on 20 analytic subjects, the
+powered conditions alone gave tau / true tau from 0.16 to 3.3 (4 of 20 within 20%), the whole
+protocol 1.01 +- 0.17 (17 of 20 within 20%). ``tau_conditions="powered"`` is the seed's fit.
 """
 
 from collections.abc import Mapping, Sequence
@@ -182,14 +187,12 @@ TAU_CONDITIONS = ("powered", "all")
 def analyse(
     data: ProtocolData,
     plan: Sequence[Condition],
-    tau_conditions: str = "powered",
+    tau_conditions: str = "all",
 ) -> Analysis:
     """Condition means, cubic ground truth, its optimum, and the subject's tau.
 
-    `tau_conditions` chooses the breaths of the tau fit: ``"powered"`` is the seed's choice;
-    ``"all"`` adds standing and unpowered walking, whose large step carries most of what the
-    protocol knows about tau (at SNR 4 the powered conditions alone leave tau uncertain by tens
-    of percent).
+    `tau_conditions` chooses the breaths of the tau fit: ``"all"`` (the default) the whole
+    protocol, ``"powered"`` the seed's choice (module docstring).
     """
     if tau_conditions not in TAU_CONDITIONS:
         raise ConfigError(

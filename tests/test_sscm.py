@@ -100,3 +100,12 @@ def test_analyse_rejects_a_wrong_protocol(sscm_day):
         sscm.analyse(data, plan, "some")
     with pytest.raises(ConfigError, match="standing, unpowered"):
         sscm.analyse(data, list(reversed(plan)))
+
+
+def test_the_tau_fit_uses_the_whole_protocol_by_default(sscm_day):
+    _, plan, data = sscm_day(0, 0)
+    default, seeds = sscm.analyse(data, plan), sscm.analyse(data, plan, "powered")
+    assert default.tau_s == sscm.analyse(data, plan, "all").tau_s
+    assert default.tau_first_breath == 0
+    # The seed's fit starts at the first powered breath: after 10 minutes of 19 breaths each.
+    assert seeds.tau_first_breath > 150 and seeds.tau_s != default.tau_s

@@ -24,8 +24,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tau-from",
         choices=TAU_CONDITIONS,
-        default="powered",
-        help="breaths used to fit tau: the seed's powered conditions (default), or all",
+        default="all",
+        help="breaths used to fit tau: the whole protocol (default), or the seed's powered "
+        "conditions only",
     )
 
     add_out(parser)
