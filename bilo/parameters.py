@@ -104,4 +104,4 @@ def require_parameters(
     """`ConfigError` unless `parameters` is one of the sets `who` supports."""
     if parameters not in supported:
         choices = " or ".join("+".join(s) for s in supported)
-        raise ConfigError(f"{who} has landscapes over {choices} (got {'+'.join(parameters)})")
+        raise ConfigError(f"{who} takes settings of {choices} (got {'+'.join(parameters)})")

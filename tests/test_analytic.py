@@ -88,7 +88,7 @@ def test_bad_use_is_refused():
         backend.apply({"onset": 0.7})
     with pytest.raises(ConfigError, match=r"takes the parameters \['onset'\]"):
         backend.apply({"onset": 0.3, "pressure": 500.0})
-    with pytest.raises(ConfigError, match=r"landscapes over onset or onset\+end"):
+    with pytest.raises(ConfigError, match=r"takes settings of onset or onset\+end"):
         create(BackendRequest(parameters=("end",)))
     with pytest.raises(ConfigError, match="needs a setting"):
         backend.set_mode(Mode.POWERED)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from bilo import records
+from bilo import plugins, records
 from bilo.backend import BackendRequest, GroundTruth, Mode, net_from_json
 from bilo.backends.analytic import AnalyticSubject, create
 from bilo.errors import ConfigError
@@ -42,6 +42,8 @@ def test_settings_are_checked_against_each_parameters_range():
 def test_a_session_needs_the_onset_and_draws_every_start_within_its_bounds():
     with pytest.raises(ConfigError, match="must include the onset"):
         RunSpec(parameters=("end",))
+    with pytest.raises(ConfigError, match=r"the rig takes settings of onset \(got onset\+end\)"):
+        plugins.load(plugins.BACKENDS, "hardware")(BackendRequest(parameters=("onset", "end")))
     one = start_setting(RunSpec(seed=4))
     two = start_setting(RunSpec(seed=4, parameters=("end", "onset")))
     # The onset's start of a one-parameter session is that of the same seed's first draw.

@@ -38,6 +38,7 @@ from bilo.errors import ConfigError, RunError
 from bilo.hardware import protocol as proto
 from bilo.hardware.cart import BreathParser, Rejected
 from bilo.hardware.links import LineLink, SerialLink, open_breath_stream, wait
+from bilo.parameters import require_parameters
 from bilo.records import RecordWriter
 from bilo.validation import check_range
 
@@ -348,6 +349,8 @@ def create(request: BackendRequest) -> HardwareBackend:
     """Entry point of group ``bilo.backends``: options `port`, `breaths`, `mass_kg`, and
     optionally `hard_limits` and the timeouts of `RigSettings`; the rig log goes to the
     request's `record_dir`."""
+    # The board's protocol sets the onset alone (hardware-protocol.md).
+    require_parameters(request.parameters, (("onset",),), "the rig")
     options = dict(request.options)
     missing = [k for k in ("port", "breaths", "mass_kg") if options.get(k) is None]
     if missing:
