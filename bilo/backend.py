@@ -159,8 +159,8 @@ def net_from_json(truth: Mapping[str, Any], settings: ArrayLike) -> FloatArray:
     """The net cost of settings from a ground truth's record (`GroundTruth.to_json`): linear
     interpolation on its grid, one parameter or several (settings of shape (n, d))."""
     if "axes" not in truth:
-        net: FloatArray = np.interp(
-            np.asarray(settings, dtype=float), truth["p"], truth["net_w_per_kg"]
+        net: FloatArray = np.atleast_1d(
+            np.interp(np.asarray(settings, dtype=float), truth["p"], truth["net_w_per_kg"])
         )
         return net
     from scipy.interpolate import RegularGridInterpolator
