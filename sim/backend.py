@@ -149,9 +149,7 @@ class SimBackend(Backend):
         else:
             assert self._sensor is not None
             recorder.follow(walker, self._sensor.t_s - start)
-            for _ in range(ticks):
-                walker.step()
-                recorder.tick()
+            recorder.walk(ticks)
         if walker.fell:
             setting = "unpowered" if self._p is None else f"p = {self._p:.3f}"
             raise RunError(

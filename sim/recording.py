@@ -17,23 +17,30 @@ walker that made them line up):
     ``leg/<leg>/ankle_power_w``   the person's ankle power
     ``metabolics/instantaneous_w_per_kg``  the metabolic model's gross power
 
-Scalars are sampled every control tick and sent in batches with `send_columns`; body poses at
-``body_hz`` (60 Hz by default), which is what a viewer needs and a fraction of the physics rate.
+Scalars are sampled every control tick (125 Hz), or at ``scalar_hz``; body poses at ``body_hz``
+(60 Hz by default), which is what a viewer needs and a fraction of the physics rate. Between
+samples the walker steps in one call, samples go into flat buffers, and they are sent in
+batches with `send_columns`: a recording costs a small fraction of the physics.
 """
 
+import math
 from typing import Any
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from bilo.rerun_log import TIMELINE
 from bilo.validation import check_range
 from sim.body import SIDES
+from sim.exo import Exoskeleton
+from sim.forceplate import GaitEvent
 from sim.walker import Walker
 
-_FLUSH_TICKS = 5000
+# Samples held before a batch goes out (each send_columns call has a fixed cost).
+_FLUSH_SAMPLES = 5000
 _NAN = float("nan")
+# A sample is due this close to its time, in ticks (the walker's time is a sum of floats).
+_SLACK_TICKS = 1e-6
 # The scalar entities in the order of a sampled row (after its time).
 _SCALARS = (
     "gait/grf/r",
@@ -55,27 +62,46 @@ _SCALARS = (
     "leg/l/ankle_power_w",
     "metabolics/instantaneous_w_per_kg",
 )
+_COLUMNS = 1 + len(_SCALARS)
 
 
 class WalkRecorder:
-    """Samples a walker into a rerun stream: `follow` a walker, then `tick` after every tick.
+    """Samples a walker into a rerun stream: `follow` a walker, then `walk` it.
 
     Args:
         stream: an open recording stream (`bilo.rerun_log.open_stream`).
         model: the walker's model (its geoms are logged once, as static shapes).
         body_hz: how often the bodies' poses are logged.
+        scalar_hz: how often the scalars are logged; None: every control tick.
     """
 
-    def __init__(self, stream: Any, model: mujoco.MjModel, body_hz: float = 60.0) -> None:
+    def __init__(
+        self,
+        stream: Any,
+        model: mujoco.MjModel,
+        body_hz: float = 60.0,
+        scalar_hz: float | None = None,
+    ) -> None:
         self.stream = stream
         self.model = model
         self.walker: Walker | None = None
         self.offset_s = 0.0
         self._body_dt = 1.0 / check_range("body_hz", body_hz, 1.0, 1000.0)
-        self._next_pose = -np.inf
+        # A toe off's S is read from the controller at the next sample, which must come before
+        # that leg's next heel strike: 10 Hz leaves a whole swing phase to spare.
+        self._scalar_dt = (
+            0.0 if scalar_hz is None else 1.0 / check_range("scalar_hz", scalar_hz, 10.0, 1000.0)
+        )
+        self._tick_s = self._slack_s = 1.0
+        self._next_scalar = self._next_pose = 0.0
         self._events_seen = 0
-        self._rows: list[tuple[float, ...]] = []
-        self._poses: tuple[list[float], list[np.ndarray], list[np.ndarray]] = ([], [], [])
+        # Samples go into preallocated buffers (a row copy each), sent when full or flushed.
+        self._rows = 0
+        self._table = np.empty((_FLUSH_SAMPLES, _COLUMNS))
+        self._poses = 0
+        self._pose_times = np.empty(_FLUSH_SAMPLES)
+        self._xpos = np.empty((_FLUSH_SAMPLES, model.ngeom, 3))
+        self._xquat = np.empty((_FLUSH_SAMPLES, model.nbody, 4))
         self._texts: tuple[list[float], list[str]] = ([], [])
         self._toe_off_phase = dict.fromkeys(SIDES, _NAN)
         shown = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
@@ -83,9 +109,14 @@ class WalkRecorder:
         self._names = [
             mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or str(g) for g in self._geoms
         ]
+        # A geom's world orientation is its body's times its own: a linear map of the body's.
+        self._geom_bodies = model.geom_bodyid[self._geoms].tolist()
+        self._geom_maps = [_right_product(q) for q in model.geom_quat[self._geoms]]
         # The person's ankle actuators and the ankle joints' velocity indices, right then left.
-        self._ankle_actuators = tuple(model.actuator(f"ankle_{side}").id for side in SIDES)
-        self._ankle_dofs = tuple(int(model.joint(f"ankle_{side}").dofadr[0]) for side in SIDES)
+        self._ankles = (
+            *(model.actuator(f"ankle_{side}").id for side in SIDES),
+            *(int(model.joint(f"ankle_{side}").dofadr[0]) for side in SIDES),
+        )
         self._per_kg = 0.0
         self._static()
 
@@ -94,7 +125,9 @@ class WalkRecorder:
         if walker is not self.walker:
             self.walker = walker
             self._events_seen = len(walker.events)
-            self._next_pose = -np.inf
+            self._tick_s = walker.config.substeps * walker.model.opt.timestep
+            self._slack_s = _SLACK_TICKS * self._tick_s
+            self._next_scalar = self._next_pose = walker.time
             self._per_kg = 1.0 / walker.subject.body.mass_kg
         self.offset_s = session_minus_walker_s
 
@@ -127,82 +160,120 @@ class WalkRecorder:
         for side in SIDES:
             self.stream.log(f"leg/{side}/valve", rr.SeriesLines(names=f"valve {side}"), static=True)
 
-    def tick(self) -> None:
-        """Sample the followed walker's present state."""
+    def walk(self, ticks: int) -> None:
+        """Step the followed walker `ticks` control ticks (until it falls), sampling on the way.
+
+        The walker steps in one call up to the next sample due: a call per tick costs.
+        """
         w = self.walker
         if w is None:
-            raise RuntimeError("WalkRecorder.tick before follow")
+            raise RuntimeError("WalkRecorder.walk before follow")
+        tick_s = self._tick_s
+        while ticks > 0 and not w.fell:
+            ahead = (min(self._next_scalar, self._next_pose) - w.time) / tick_s
+            chunk = min(ticks, max(1, math.ceil(ahead - _SLACK_TICKS)))
+            w.step(chunk)
+            ticks -= chunk
+            self._sample(w)
+
+    def _sample(self, w: Walker) -> None:
         d = w.data
-        time = float(d.time)
+        time = d.time
         device = w.device
-        force, velocity = d.actuator_force, d.qvel
-        (act_r, act_l), (dof_r, dof_l) = self._ankle_actuators, self._ankle_dofs
-        grf = w.vertical_grf()
-        exo = w.exo_torque()
+        events = w.events
+        if len(events) > self._events_seen:
+            self._events(events, device)
+        if time >= self._next_scalar - self._slack_s:
+            self._next_scalar = max(self._next_scalar + self._scalar_dt, time)
+            self._sample_scalars(w, d, time, device)
+        if time >= self._next_pose - self._slack_s:
+            self._next_pose = max(self._next_pose + self._body_dt, time)
+            n = self._poses
+            self._pose_times[n] = time + self.offset_s
+            # Whole arrays (a cheap copy); the shown geoms are picked out when sent.
+            self._xpos[n] = d.geom_xpos
+            self._xquat[n] = d.xquat
+            self._poses = n + 1
+        if self._rows == _FLUSH_SAMPLES or self._poses == _FLUSH_SAMPLES:
+            self.flush()
+
+    def _events(self, events: list[GaitEvent], device: Exoskeleton | None) -> None:
+        for event in events[self._events_seen :]:
+            self._texts[0].append(event.time + self.offset_s)
+            self._texts[1].append(f"{event.kind.replace('_', ' ')} {event.side}")
+            if event.kind == "toe_off" and device is not None:
+                phase = device.controller.phase(event.side, event.time)
+                self._toe_off_phase[event.side] = _NAN if phase is None else phase
+        self._events_seen = len(events)
+
+    def _sample_scalars(
+        self, w: Walker, d: mujoco.MjData, time: float, device: Exoskeleton | None
+    ) -> None:
+        force = d.actuator_force.tolist()
+        velocity = d.qvel.tolist()
+        act_r, act_l, dof_r, dof_l = self._ankles
+        grf_r, grf_l = w.vertical_grf()
+        exo_r, exo_l = w.exo_torque()
         if device is None:
             phase_r = phase_l = pressure_r = pressure_l = p = _NAN
             valve_r = valve_l = False
         else:
             controller = device.controller
-            phase_r = _or_nan(controller.phase("r", time))
-            phase_l = _or_nan(controller.phase("l", time))
+            s_r = controller.phase("r", time)
+            s_l = controller.phase("l", time)
+            phase_r = _NAN if s_r is None else s_r
+            phase_l = _NAN if s_l is None else s_l
             valve_r, valve_l = device.valves_on
-            pressure_r, pressure_l = (line.pressure / 1000.0 for line in device.lines)
+            line_r, line_l = device.lines
+            pressure_r, pressure_l = line_r.pressure / 1000.0, line_l.pressure / 1000.0
             p = controller.p if device.mode == "powered" else _NAN
-        self._rows.append(
-            (
-                time + self.offset_s,
-                grf[0],
-                grf[1],
-                phase_r,
-                phase_l,
-                p,
-                self._toe_off_phase["r"],
-                self._toe_off_phase["l"],
-                float(valve_r),
-                float(valve_l),
-                pressure_r,
-                pressure_l,
-                exo[0],
-                exo[1],
-                force[act_r],
-                force[act_l],
-                force[act_r] * velocity[dof_r],
-                force[act_l] * velocity[dof_l],
-                w.metabolic_power_w * self._per_kg,
-            )
+        moment_r, moment_l = force[act_r], force[act_l]
+        s_to = self._toe_off_phase
+        self._table[self._rows] = (
+            time + self.offset_s,
+            grf_r,
+            grf_l,
+            phase_r,
+            phase_l,
+            p,
+            s_to["r"],
+            s_to["l"],
+            valve_r,
+            valve_l,
+            pressure_r,
+            pressure_l,
+            exo_r,
+            exo_l,
+            moment_r,
+            moment_l,
+            moment_r * velocity[dof_r],
+            moment_l * velocity[dof_l],
+            w.metabolic_power_w * self._per_kg,
         )
-        events = w.events
-        if len(events) > self._events_seen:
-            for event in events[self._events_seen :]:
-                self._texts[0].append(event.time + self.offset_s)
-                self._texts[1].append(f"{event.kind.replace('_', ' ')} {event.side}")
-                if event.kind == "toe_off" and device is not None:
-                    phase = device.controller.phase(event.side, event.time)
-                    self._toe_off_phase[event.side] = _or_nan(phase)
-            self._events_seen = len(events)
-        if time >= self._next_pose:
-            self._next_pose = max(self._next_pose + self._body_dt, time)
-            self._poses[0].append(time + self.offset_s)
-            self._poses[1].append(d.geom_xpos[self._geoms].copy())
-            self._poses[2].append(d.geom_xmat[self._geoms].copy())
-        if len(self._rows) >= _FLUSH_TICKS:
-            self.flush()
+        self._rows += 1
 
     def flush(self) -> None:
+        """Send what has been sampled so far."""
         import rerun as rr
 
         if self._rows:
-            table = np.asarray(self._rows, dtype=float)
-            self._rows = []
-            for column, entity in enumerate(_SCALARS, start=1):
-                keep = np.isfinite(table[:, column])
-                if keep.any():
-                    self.stream.send_columns(
-                        entity,
-                        indexes=[rr.TimeColumn(TIMELINE, duration=table[keep, 0])],
-                        columns=rr.Scalars.columns(scalars=table[keep, column]),
-                    )
+            # A fresh copy, a column per row: what is sent never shares the buffer reused next.
+            columns = self._table[: self._rows].T.copy()
+            self._rows = 0
+            times = columns[0]
+            every = [rr.TimeColumn(TIMELINE, duration=times)]
+            for values, entity in zip(columns[1:], _SCALARS, strict=True):
+                keep = np.isfinite(values)
+                if keep.all():
+                    index = every
+                elif keep.any():
+                    index = [rr.TimeColumn(TIMELINE, duration=times[keep])]
+                    values = values[keep]
+                else:
+                    continue
+                self.stream.send_columns(
+                    entity, indexes=index, columns=rr.Scalars.columns(scalars=values)
+                )
         if self._texts[0]:
             self.stream.send_columns(
                 "gait/events",
@@ -210,21 +281,23 @@ class WalkRecorder:
                 columns=rr.TextLog.columns(text=self._texts[1]),
             )
             self._texts = ([], [])
-        times, positions, matrices = self._poses
-        if times:
-            index = [rr.TimeColumn(TIMELINE, duration=np.asarray(times))]
-            pos = np.asarray(positions)
-            # Rotation gives rerun's (x, y, z, w) order.
-            quat = Rotation.from_matrix(np.asarray(matrices).reshape(-1, 3, 3)).as_quat()
-            quat = quat.reshape(len(times), len(self._geoms), 4)
-            for i, name in enumerate(self._names):
+        if self._poses:
+            n, self._poses = self._poses, 0
+            index = [rr.TimeColumn(TIMELINE, duration=self._pose_times[:n])]
+            for geom, name, body, product in zip(
+                self._geoms, self._names, self._geom_bodies, self._geom_maps, strict=True
+            ):
+                # Both are fresh arrays: rerun never holds a view of the reused buffers.
+                translation = self._xpos[:n, geom].copy()
+                quaternion = self._xquat[:n, body] @ product
                 self.stream.send_columns(
                     f"walker/geoms/{name}",
                     indexes=index,
-                    columns=rr.Transform3D.columns(translation=pos[:, i], quaternion=quat[:, i]),
+                    columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion),
                 )
-            self._poses = ([], [], [])
 
 
-def _or_nan(value: float | None) -> float:
-    return _NAN if value is None else value
+def _right_product(b: np.ndarray) -> np.ndarray:
+    """M with a M = the product a b of MuJoCo (w, x, y, z) quaternions, in rerun's (x, y, z, w)."""
+    w, x, y, z = b
+    return np.array([[x, y, z, w], [w, -z, y, -x], [z, w, -x, -y], [-y, x, w, -z]])

@@ -79,7 +79,7 @@ def walk(
 ) -> dict[str, Any]:
     """Walk and return the JSON object of `bilo walk` (see `interface.md`).
 
-    With a `recorder`, every control tick of the walk is recorded (timeline: walking time).
+    With a `recorder`, the walk is recorded at its rates (timeline: walking time).
     """
     person = make_subject(config.subject)
     mass = person.body.mass_kg
@@ -150,9 +150,7 @@ def _advance(
         if recorder is None:
             walker.step(TICKS_PER_CHUNK)
         else:
-            for _ in range(TICKS_PER_CHUNK):
-                walker.step()
-                recorder.tick()
+            recorder.walk(TICKS_PER_CHUNK)
         if progress is not None:
             progress.update(walker.time, "fell" if walker.fell else "")
 

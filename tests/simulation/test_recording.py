@@ -74,4 +74,4 @@ def test_walk_recorder_needs_a_walker(tmp_path):
     stream = open_stream(tmp_path / "x.rrd", False, name="x")
     recorder = WalkRecorder(stream, build_model(subject(0).body))
     with pytest.raises(RuntimeError, match="follow"):
-        recorder.tick()
+        recorder.walk(1)
