@@ -42,6 +42,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         default=60.0,
         help="with --rerun: how often the bodies' poses are recorded (default 60 Hz)",
     )
+    parser.add_argument(
+        "--rerun-scalar-hz",
+        type=float,
+        default=None,
+        help="with --rerun: how often the forces, the device and the metabolics are recorded, "
+        "10 Hz or more (default every 8 ms control tick, 125 Hz)",
+    )
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
@@ -58,7 +65,9 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
     from bilo.rerun_log import open_stream
 
     stream = open_stream(args.rerun, args.rerun_spawn, name=f"walk-s{args.subject}")
-    recorder = WalkRecorder(stream, build_model(subject(args.subject).body), args.rerun_body_hz)
+    recorder = WalkRecorder(
+        stream, build_model(subject(args.subject).body), args.rerun_body_hz, args.rerun_scalar_hz
+    )
     try:
         return walk(config, progress, recorder)
     finally:

@@ -127,7 +127,8 @@ class WalkRecorder:
             self._events_seen = len(walker.events)
             self._tick_s = walker.config.substeps * walker.model.opt.timestep
             self._slack_s = _SLACK_TICKS * self._tick_s
-            self._next_scalar = self._next_pose = walker.time
+            # The first samples come after the first tick, and the rest evenly after them.
+            self._next_scalar = self._next_pose = walker.time + self._tick_s
             self._per_kg = 1.0 / walker.subject.body.mass_kg
         self.offset_s = session_minus_walker_s
 

@@ -70,6 +70,35 @@ def test_bilo_walk_records_every_tick(tmp_path, read_rrd):
     assert "/leg/l/ankle_power_w" in got and "/walker/geoms/shank_l" in got
 
 
+def test_a_lower_scalar_rate_samples_the_same_walk_less_often(tmp_path, read_rrd):
+    every, sparse = tmp_path / "every.rrd", tmp_path / "sparse.rrd"
+    for rrd, rate in ((every, []), (sparse, ["--rerun-scalar-hz", "25"])):
+        argv = ["walk", "--minutes", "0.1", "--quiet", "--rerun", str(rrd), "--json", *rate]
+        assert main(argv) == 0
+    full, part = read_rrd(every), read_rrd(sparse)
+    times, grf = part["/gait/grf/r"]
+    # 20 s warm-up and 6 s scored at 25 Hz: every 5th 8 ms control tick.
+    assert len(times) == pytest.approx(26.0 * 25, abs=2)
+    assert np.diff(times) == pytest.approx(0.04, abs=1e-6)
+    # The walker steps in longer calls between samples: the same physics, the same values.
+    at = dict(zip(np.round(full["/gait/grf/r"][0], 6), full["/gait/grf/r"][1], strict=True))
+    assert [at[t] for t in np.round(times, 6)] == grf
+    assert max(grf) > 500.0
+    power_t, power = part["/metabolics/instantaneous_w_per_kg"]
+    assert len(power_t) == len(times)
+    full_power = dict(
+        zip(
+            np.round(full["/metabolics/instantaneous_w_per_kg"][0], 6),
+            full["/metabolics/instantaneous_w_per_kg"][1],
+            strict=True,
+        )
+    )
+    assert [full_power[t] for t in np.round(power_t, 6)] == power
+    # Poses keep their own rate (60 Hz), at the same instants.
+    assert part["/walker/geoms/torso"][0] == full["/walker/geoms/torso"][0]
+    assert len(part["/walker/geoms/torso"][0]) == pytest.approx(26.0 * 60, rel=0.01)
+
+
 def test_walk_recorder_needs_a_walker(tmp_path):
     stream = open_stream(tmp_path / "x.rrd", False, name="x")
     recorder = WalkRecorder(stream, build_model(subject(0).body))
