@@ -37,8 +37,9 @@ from sim.exo import Exoskeleton
 from sim.forceplate import GaitEvent
 from sim.walker import Walker
 
-# Samples held before a batch goes out (each send_columns call has a fixed cost).
-_FLUSH_SAMPLES = 5000
+# Samples held before a batch goes out (160 s of walking at 125 Hz, 15 MB of buffers): each
+# send_columns call has a fixed cost, and sending costs a third less than in batches of 5000.
+_FLUSH_SAMPLES = 20000
 _NAN = float("nan")
 # A sample is due this close to its time, in ticks (the walker's time is a sum of floats).
 _SLACK_TICKS = 1e-6
