@@ -45,9 +45,10 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rerun-scalar-hz",
         type=float,
-        default=None,
+        default=62.5,
         help="with --rerun: how often the forces, the device and the metabolics are recorded, "
-        "10 Hz or more (default every 8 ms control tick, 125 Hz)",
+        "10-1000 Hz, at most every 8 ms control tick (default 62.5 Hz, every second tick; "
+        "125: every tick)",
     )
 
 

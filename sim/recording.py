@@ -17,10 +17,12 @@ walker that made them line up):
     ``leg/<leg>/ankle_power_w``   the person's ankle power
     ``metabolics/instantaneous_w_per_kg``  the metabolic model's gross power
 
-Scalars are sampled every control tick (8 ms, 125 Hz), or at ``scalar_hz``; body poses at
-``body_hz`` (60 Hz by default), which is what a viewer needs and a fraction of the physics rate.
-Between samples the walker steps in one call, samples go into flat buffers, and they are sent
-in batches with `send_columns`: a recording costs a small fraction of the physics.
+Scalars are sampled at ``scalar_hz`` (62.5 Hz by default: every second 8 ms control tick; 125 Hz
+is every tick), body poses at ``body_hz`` (60 Hz by default, at the scalar samples when they are
+as frequent), which is what a viewer needs and a fraction of the physics rate. Between samples
+the walker steps in one call (each interruption of the physics costs, more than the sample
+itself), samples go into flat buffers, and they are sent in batches with `send_columns` (the
+overhead measured is in the README's "Rerun recordings").
 """
 
 import math
@@ -75,7 +77,7 @@ class WalkRecorder:
         stream: an open recording stream (`bilo.rerun_log.open_stream`).
         model: the walker's model (its geoms are logged once, as static shapes).
         body_hz: how often the bodies' poses are logged.
-        scalar_hz: how often the scalars are logged; None: every control tick.
+        scalar_hz: how often the scalars are logged (at most every control tick).
     """
 
     def __init__(
@@ -83,7 +85,7 @@ class WalkRecorder:
         stream: Any,
         model: mujoco.MjModel,
         body_hz: float = 60.0,
-        scalar_hz: float | None = None,
+        scalar_hz: float = 62.5,
     ) -> None:
         self.stream = stream
         self.model = model
@@ -92,9 +94,9 @@ class WalkRecorder:
         self._body_dt = 1.0 / check_range("body_hz", body_hz, 1.0, 1000.0)
         # A toe off's S is read from the controller at the next sample, which must come before
         # that leg's next heel strike: 10 Hz leaves a whole swing phase to spare.
-        self._scalar_dt = (
-            0.0 if scalar_hz is None else 1.0 / check_range("scalar_hz", scalar_hz, 10.0, 1000.0)
-        )
+        self._scalar_dt = 1.0 / check_range("scalar_hz", scalar_hz, 10.0, 1000.0)
+        # Poses at scalar samples where those are as frequent: every stop of the walker costs.
+        self._poses_at_samples = self._body_dt >= self._scalar_dt
         self._tick_s = self._slack_s = 1.0
         self._next_scalar = self._next_pose = 0.0
         self._events_seen = 0
@@ -174,7 +176,10 @@ class WalkRecorder:
             raise RuntimeError("WalkRecorder.walk before follow")
         tick_s = self._tick_s
         while ticks > 0 and not w.fell:
-            ahead = (min(self._next_scalar, self._next_pose) - w.time) / tick_s
+            due = self._next_scalar
+            if not self._poses_at_samples:
+                due = min(due, self._next_pose)
+            ahead = (due - w.time) / tick_s
             chunk = min(ticks, max(1, math.ceil(ahead - _SLACK_TICKS)))
             w.step(chunk)
             ticks -= chunk
@@ -187,10 +192,11 @@ class WalkRecorder:
         events = w.events
         if len(events) > self._events_seen:
             self._events(events, device)
-        if time >= self._next_scalar - self._slack_s:
+        sampled = time >= self._next_scalar - self._slack_s
+        if sampled:
             self._next_scalar = max(self._next_scalar + self._scalar_dt, time)
             self._sample_scalars(w, d, time, device)
-        if time >= self._next_pose - self._slack_s:
+        if (sampled or not self._poses_at_samples) and time >= self._next_pose - self._slack_s:
             self._next_pose = max(self._next_pose + self._body_dt, time)
             n = self._poses
             self._pose_times[n] = time + self.offset_s

@@ -36,7 +36,9 @@ def test_a_recorded_sim_session_shows_the_walker_on_the_breaths_timeline(
     got = read_rrd(rrd)
     ticks = round((walker.time - PREROLL_S) / (walker.config.substeps * walker.model.opt.timestep))
     times, grf = got["/gait/grf/r"]
-    assert len(times) == ticks
+    # The scalars at 62.5 Hz by default: every second control tick.
+    assert len(times) == pytest.approx(ticks / 2, abs=1)
+    assert np.diff(times) == pytest.approx(0.016, abs=1e-6)
     # Walking starts on the session's timeline where standing ended, and ends with the breaths.
     assert min(times) == pytest.approx(standing[-1].t_s, abs=0.01)
     assert max(times) == pytest.approx(walking[-1].t_s, abs=0.01)
@@ -62,6 +64,7 @@ def test_a_recorded_sim_session_shows_the_walker_on_the_breaths_timeline(
 def test_bilo_walk_records_every_tick(tmp_path, read_rrd):
     rrd = tmp_path / "walk.rrd"
     argv = ["walk", "--minutes", "0.1", "--quiet", "--rerun", str(rrd), "--json"]
+    argv += ["--rerun-scalar-hz", "125"]
     assert main(argv) == 0
     got = read_rrd(rrd)
     times, _ = got["/metabolics/instantaneous_w_per_kg"]
@@ -72,8 +75,9 @@ def test_bilo_walk_records_every_tick(tmp_path, read_rrd):
 
 def test_a_lower_scalar_rate_samples_the_same_walk_less_often(tmp_path, read_rrd):
     every, sparse = tmp_path / "every.rrd", tmp_path / "sparse.rrd"
-    for rrd, rate in ((every, []), (sparse, ["--rerun-scalar-hz", "25"])):
-        argv = ["walk", "--minutes", "0.1", "--quiet", "--rerun", str(rrd), "--json", *rate]
+    for rrd, rate in ((every, "125"), (sparse, "25")):
+        argv = ["walk", "--minutes", "0.1", "--quiet", "--rerun", str(rrd), "--json"]
+        argv += ["--rerun-scalar-hz", rate]
         assert main(argv) == 0
     full, part = read_rrd(every), read_rrd(sparse)
     times, grf = part["/gait/grf/r"]
