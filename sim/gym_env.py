@@ -12,7 +12,7 @@ each, the actuation end on its range [0.30, 0.65], `bilo.parameters`):
         (W/kg, noisy; bounds +-200), its length (s; bounds 0-600), and the setting in effect.
     reward: ``-y``, minus the measured power (so the integral of reward is the measured cost).
 
-`reset(seed=...)` draws a subject among ``subjects`` (default the 16 whose landscapes ship
+`reset(seed=...)` draws a subject among ``subjects`` (default the 50 whose landscapes ship
 with the package) and the breath noise from the seed; an episode is `minutes` of walking,
 powered from its first breath at `start` (default: the middle of the range), then truncated.
 ``info`` carries the breath's time, the subject, and the ground truth a simulation knows: the
@@ -37,7 +37,7 @@ from bilo.session import RunSpec
 from bilo.validation import check_range
 
 ENV_ID = "bilo/ExoWalk-v0"
-SHIPPED_SUBJECTS = tuple(range(16))
+SHIPPED_SUBJECTS = tuple(range(50))
 BACKENDS = ("surrogate", "sim")
 # Bounds of the observation far outside anything a cart reports (W/kg, s), finite for agents
 # that normalise by them: tens of W/kg even with outlier breaths, a breath of seconds (a missed

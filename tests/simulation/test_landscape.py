@@ -14,7 +14,7 @@ from sim.landscape import Landscape, LandscapeConfig, Surface, SurfaceConfig
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import subject
 
-SHIPPED_SUBJECTS = range(16)
+SHIPPED_SUBJECTS = range(50)
 
 
 def test_grid_covers_the_mapped_range(tiny_config):
