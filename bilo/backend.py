@@ -245,11 +245,13 @@ class Backend(ABC):
     def next_breath(self) -> Breath:
         """Advance the world until the next breath ends and return its measurement."""
 
-    def record(self, stream: Any) -> Flushable | None:
+    def record(self, stream: Any, rates: Mapping[str, float] | None = None) -> Flushable | None:
         """Log what this backend sees beyond the breaths to a run's rerun recording.
 
         A simulation has its bodies, forces and device to show; most backends have nothing
-        more (the default). Returns what to `flush` before the recording closes, or None.
+        more (the default). `rates` are how often it samples them, by name (the sim backend's
+        ``body_hz`` and ``scalar_hz``; None: its defaults). Returns what to `flush` before the
+        recording closes, or None.
         """
         return None
 

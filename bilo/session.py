@@ -146,10 +146,12 @@ def make_optimizer(spec: RunSpec, start: tuple[float, ...], tau_s: float | None)
 
 @dataclass(frozen=True)
 class RerunTarget:
-    """Where a session's rerun recording goes: a file, a spawned viewer, or both."""
+    """Where a session's rerun recording goes: a file, a spawned viewer, or both; `rates`
+    are the backend's sampling rates by name (`bilo.backend.Backend.record`)."""
 
     path: Path | None = None
     spawn: bool = False
+    rates: Mapping[str, float] = field(default_factory=dict)
 
 
 def run(
@@ -245,7 +247,7 @@ def _drive(
             from bilo.rerun_log import RunRecorder, open_stream  # rerun only when recording
 
             stream = open_stream(rerun.path, rerun.spawn, name=out_dir.name)
-            backend_recording = backend.record(stream)
+            backend_recording = backend.record(stream, rerun.rates)
             tau = summary["tau_s"] or LITERATURE_TAU_S
             observers.append(RunRecorder(stream, tau, truth, spec.parameters))
         with records.RecordWriter(out_dir / records.BREATHS) as writer:

@@ -19,6 +19,7 @@ and the end (the two-parameter `sim.landscape.Surface`).
 """
 
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -116,11 +117,15 @@ class SimBackend(Backend):
             raise ConfigError("set a mode before asking for breaths")
         return self._sensor.breathe(self._advance)
 
-    def record(self, stream: Any) -> WalkRecorder:
-        """Record the walker (bodies, forces, device, metabolics) to the run's stream."""
-        self._recorder = WalkRecorder(
-            stream, Walker(self._person, self._config, exo=self._exo).model
-        )
+    def record(self, stream: Any, rates: Mapping[str, float] | None = None) -> WalkRecorder:
+        """Record the walker (bodies, forces, device, metabolics) to the run's stream, at the
+        `WalkRecorder`'s rates ``body_hz`` and ``scalar_hz`` unless `rates` gives them."""
+        given = dict(rates or {})
+        unknown = sorted(set(given) - {"body_hz", "scalar_hz"})
+        if unknown:
+            raise ConfigError(f"unknown rerun rate(s) {unknown} (known: body_hz, scalar_hz)")
+        model = Walker(self._person, self._config, exo=self._exo).model
+        self._recorder = WalkRecorder(stream, model, **given)
         return self._recorder
 
     def close(self) -> None:

@@ -109,6 +109,10 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
         (["study", "--backend", "analytic", "--subjects", "0"], "subjects must be an integer"),
         (["walkies"], "invalid choice: 'walkies'"),
         (["run", "--param", "onset", "pressure"], "argument --param: invalid choice: 'pressure'"),
+        (
+            ["run", "--backend", "analytic", "--rerun-rate", "body_hz=fast"],
+            "--rerun-rate body_hz must be a number of Hz",
+        ),
         (["run", "--backend", "analytic", "--param", "end"], "parameters must include the onset"),
     ],
 )

@@ -125,3 +125,20 @@ def add_rerun(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rerun-spawn", action="store_true", help="stream to a live rerun viewer (needs a display)"
     )
+    parser.add_argument(
+        "--rerun-rate",
+        action="append",
+        default=[],
+        metavar="NAME=HZ",
+        help="how often the backend samples what it records (sim: body_hz, default 60; "
+        "scalar_hz, default 62.5, 125 for every control tick); repeatable",
+    )
+
+
+def rerun_rates(args: argparse.Namespace) -> dict[str, float]:
+    """The `--rerun-rate` pairs as numbers."""
+    rates = parse_options(args.rerun_rate, "--rerun-rate")
+    bad = [k for k, v in rates.items() if not isinstance(v, int | float)]
+    if bad:
+        raise ConfigError(f"--rerun-rate {bad[0]} must be a number of Hz")
+    return {k: float(v) for k, v in rates.items()}

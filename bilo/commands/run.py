@@ -16,6 +16,7 @@ from bilo.commands.common import (
     format_p,
     format_setting,
     parse_options,
+    rerun_rates,
 )
 from bilo.progress import Progress
 from bilo.session import RerunTarget, RunSpec, resume, run
@@ -95,9 +96,10 @@ def _rig_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _rerun(args: argparse.Namespace) -> RerunTarget | None:
+    rates = rerun_rates(args)  # a bad rate is an error with or without a recording
     if args.rerun is None and not args.rerun_spawn:
         return None
-    return RerunTarget(args.rerun, args.rerun_spawn)
+    return RerunTarget(args.rerun, args.rerun_spawn, rates)
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:

@@ -7,7 +7,7 @@ from typing import Any
 
 from bilo import records
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_out, add_rerun, format_p
+from bilo.commands.common import add_backend, add_out, add_rerun, format_p, rerun_rates
 from bilo.mapping import exact, schedule_rng, sscm_day
 from bilo.progress import Progress
 from bilo.records import default_dir, prepare_dir
@@ -47,7 +47,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
 
             stream = open_stream(args.rerun, args.rerun_spawn, name=out_dir.name)
             # What the backend shows live (a walker), before the day's breaths are drawn.
-            live = backend.record(stream)
+            live = backend.record(stream, rerun_rates(args))
         result = sscm_day(
             backend,
             schedule_rng(args.seed, args.subject),

@@ -7,6 +7,7 @@ import rerun as rr
 from bilo.backend import Mode
 from bilo.breath import BreathSettings
 from bilo.cli import main
+from bilo.errors import ConfigError
 from bilo.rerun_log import open_stream
 from sim.backend import PREROLL_S, SimBackend
 from sim.body import build_model
@@ -108,3 +109,27 @@ def test_walk_recorder_needs_a_walker(tmp_path):
     recorder = WalkRecorder(stream, build_model(subject(0).body))
     with pytest.raises(RuntimeError, match="follow"):
         recorder.walk(1)
+
+
+def test_a_run_records_at_the_rates_it_is_given(terrain, tmp_path, read_rrd):
+    person = subject(0)
+    backend = SimBackend(
+        person, terrain, BreathSettings(person.tau_s, noise_sd=0.0), np.random.default_rng(0)
+    )
+    with pytest.raises(ConfigError, match=r"unknown rerun rate\(s\) \['pose_hz'\]"):
+        backend.record(None, {"pose_hz": 30.0})
+    rrd = tmp_path / "rates.rrd"
+    stream = open_stream(rrd, False, name="rates")
+    recorder = backend.record(stream, {"scalar_hz": 125.0, "body_hz": 20.0})
+    backend.set_mode(Mode.POWERED, {"onset": 0.25})
+    for _ in range(10):
+        backend.next_breath()
+    recorder.flush()
+    stream.flush()
+    stream.disconnect()
+    walker = backend.walker
+    got = read_rrd(rrd)
+    walked = walker.time - PREROLL_S
+    ticks = round(walked / (walker.config.substeps * walker.model.opt.timestep))
+    assert len(got["/gait/grf/r"][0]) == pytest.approx(ticks, abs=1)  # every control tick
+    assert len(got["/walker/geoms/torso"][0]) == pytest.approx(walked * 20.0, abs=2)
