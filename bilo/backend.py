@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from bilo.errors import ConfigError
-from bilo.parameters import CATALOGUE
+from bilo.parameters import CATALOGUE, grid_points
 from bilo.sensor import FloatArray
 
 
@@ -103,13 +103,8 @@ class GroundTruth:
 
     def box(self, step: float) -> FloatArray:
         """A grid over the parameters' ranges at `step`: shape (n,) or (n, len(parameters))."""
-        axes = [
-            np.round(np.arange(r.low, r.high + step / 2, step), 6)
-            for r in (CATALOGUE[name] for name in self.parameters)
-        ]
-        if len(axes) == 1:
-            return axes[0]
-        return np.stack([a.reshape(-1) for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+        axes = [CATALOGUE[name].axis(step) for name in self.parameters]
+        return axes[0] if len(axes) == 1 else grid_points(axes)
 
     def to_json(self, step: float = 0.005) -> dict[str, Any]:
         """The ground truth on a grid, for the records (plots need no backend to redraw it).

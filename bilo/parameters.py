@@ -19,10 +19,14 @@ Values are in the parameter's own units (both: fractions of a stride), so distan
 settings (e.g. "within 0.05 of the optimum") are distances in stride phase.
 """
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from bilo.errors import ConfigError
+from bilo.sensor import FloatArray
 from bilo.validation import check_range
 
 # Settings such as 0.21 - 0.08 are 0.12999999999999998 in floating point.
@@ -61,6 +65,12 @@ class Parameter:
         """`value` if it lies in [low, high], else `ValueError` naming the parameter."""
         return check_range(self.name, value, self.low - _TOLERANCE, self.high + _TOLERANCE)
 
+    def axis(self, step: float) -> FloatArray:
+        """[low, high] at spacing `step` (the nearest that divides it), rounded to 1e-6."""
+        count = round((self.high - self.low) / step)
+        axis: FloatArray = np.round(np.linspace(self.low, self.high, count + 1), 6)
+        return axis
+
 
 # The onset's bounds are the seed's safety bounds (Koller et al. 2016, Sec. IV-C).
 ONSET = Parameter(
@@ -71,6 +81,12 @@ END = Parameter(
 )
 #: Every parameter, in the order settings list them.
 CATALOGUE: dict[str, Parameter] = {p.name: p for p in (ONSET, END)}
+
+
+def grid_points(axes: Sequence[ArrayLike]) -> FloatArray:
+    """Every combination of the axes' values, one per row, the first axis varying slowest."""
+    mesh = np.meshgrid(*(np.asarray(a, dtype=float) for a in axes), indexing="ij")
+    return np.stack([m.reshape(-1) for m in mesh], axis=1)
 
 
 def parameter_set(names: Iterable[str]) -> tuple[str, ...]:

@@ -19,17 +19,11 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import RBFInterpolator, make_smoothing_spline
 from scipy.optimize import brentq
 
-from bilo.parameters import Parameter
+from bilo.parameters import Parameter, grid_points
 from bilo.sensor import FloatArray
 
 #: Spacing of the grid a minimiser is searched on (stride phase).
 OPTIMUM_RESOLUTION = 0.001
-
-
-def _axis(parameter: Parameter, step: float) -> FloatArray:
-    count = round((parameter.high - parameter.low) / step)
-    axis: FloatArray = np.linspace(parameter.low, parameter.high, count + 1)
-    return axis
 
 
 class SmoothCost:
@@ -75,7 +69,7 @@ class SmoothSurface:
         z = np.asarray(cost, dtype=float)
         if z.shape != (x.size, y.size):
             raise ValueError(f"cost grid of shape {z.shape} for axes of {x.size} and {y.size}")
-        points = np.column_stack([a.reshape(-1) for a in np.meshgrid(x, y, indexing="ij")])
+        points = grid_points((x, y))
         valid = np.isfinite(z.reshape(-1))
         self._points, self._z = points[valid], z.reshape(-1)[valid]
         target = float(self._z.size * np.mean(np.square(np.asarray(sem).reshape(-1)[valid])))
@@ -109,9 +103,8 @@ class SmoothSurface:
 
     def grid(self, step: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Both axes at `step` over their parameters' ranges and the costs there (x by y)."""
-        x, y = (_axis(p, step) for p in self._parameters)
-        points = np.column_stack([a.reshape(-1) for a in np.meshgrid(x, y, indexing="ij")])
-        return x, y, self(points).reshape(x.size, y.size)
+        x, y = (p.axis(step) for p in self._parameters)
+        return x, y, self(grid_points((x, y))).reshape(x.size, y.size)
 
     def minimiser(self) -> tuple[float, float]:
         """Where the surface is least on the parameters' ranges (0.005 grid, then refined)."""
@@ -120,6 +113,6 @@ class SmoothSurface:
         # Refine to OPTIMUM_RESOLUTION in the cell around the coarse minimum.
         fx = np.clip(np.arange(x[i] - 0.005, x[i] + 0.0051, OPTIMUM_RESOLUTION), x[0], x[-1])
         fy = np.clip(np.arange(y[j] - 0.005, y[j] + 0.0051, OPTIMUM_RESOLUTION), y[0], y[-1])
-        fine = np.column_stack([a.reshape(-1) for a in np.meshgrid(fx, fy, indexing="ij")])
+        fine = grid_points((fx, fy))
         best = fine[int(np.argmin(self(fine)))]
         return float(np.round(best[0], 6)), float(np.round(best[1], 6))

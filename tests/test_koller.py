@@ -118,7 +118,7 @@ def test_factory_passes_tau_and_options():
     assert opt.settings.tau_s == 51.0 and opt.settings.c == 0.05
     with pytest.raises(ConfigError, match=r"end start must be in \[0.38, 0.57\]"):
         create(OptimizerRequest(("onset", "end"), (0.3, 0.6), tau_s=51.0))
-    with pytest.raises(ConfigError, match="no bounds known for parameter 'stiffness'"):
+    with pytest.raises(ConfigError, match="no search bounds known for parameter 'stiffness'"):
         create(OptimizerRequest(("onset", "stiffness"), (0.3, 0.6), tau_s=51.0))
     two = create(OptimizerRequest(("onset", "end"), (0.3, 0.5), tau_s=51.0))
     # 30 breaths in each of the 2d + 1 blocks, as the seed's thirds of 90 in one parameter.

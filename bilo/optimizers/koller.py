@@ -35,6 +35,7 @@ from bilo.aic import aic, akaike_weights
 from bilo.errors import ConfigError
 from bilo.fit import Fit, fit_polynomial
 from bilo.optimizers.base import Optimizer, OptimizerRequest, StateValue, as_setting
+from bilo.optimizers.windowed import Bounds
 from bilo.parameters import END, ONSET
 from bilo.sensor import FloatArray, propagate
 from bilo.validation import check_int, check_range
@@ -102,15 +103,6 @@ class KollerSettings:
         if self.end_min >= self.end_max:
             raise ConfigError(f"end_min must be < end_max (got {self.end_min} >= {self.end_max})")
         check_range("tau_s", self.tau_s, 0, None, low_open=True)
-
-    def bounds(self, parameters: tuple[str, ...]) -> tuple[FloatArray, FloatArray]:
-        """(low, high) bounds on p_k for `parameters`."""
-        own = {"onset": (self.p_min, self.p_max), "end": (self.end_min, self.end_max)}
-        unknown = [n for n in parameters if n not in own]
-        if unknown:
-            raise ConfigError(f"no bounds known for parameter {unknown[0]!r}")
-        low, high = zip(*(own[n] for n in parameters), strict=True)
-        return np.array(low), np.array(high)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> "KollerSettings":
@@ -189,7 +181,9 @@ class KollerOptimizer(Optimizer):
     ) -> None:
         self.settings = settings
         self.parameters = parameters
-        self._low, self._high = settings.bounds(parameters)
+        # The settings' p_min, p_max, end_min, end_max by the options' names.
+        bounds = Bounds.of(parameters, asdict(settings))
+        self._low, self._high = bounds.low, bounds.high
         start = as_setting(p_start)
         if start.size != len(parameters):
             raise ConfigError(f"p_start {tuple(start)} for parameters {parameters}")

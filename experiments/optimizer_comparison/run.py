@@ -26,6 +26,7 @@ import numpy as np
 from bilo import records
 from bilo.metrics import time_to_within
 from bilo.optimizers.windowed import Bounds
+from bilo.parameters import grid_points
 from bilo.study import StudySpec, run_study
 
 OPTIMIZERS = ("koller", "felt", "cmaes", "bo", "sscm")
@@ -41,8 +42,7 @@ def _reachable(run: dict, bounds: Bounds) -> np.ndarray:
     """The best setting of the run's ground truth (its record's grid) inside `bounds`."""
     truth = json.loads((Path(run["out_dir"]) / records.TRUTH).read_text())
     if "axes" in truth:
-        axes = [np.asarray(a) for a in truth["axes"]]
-        grid = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+        grid = grid_points(truth["axes"])
         cost = np.asarray(truth["net_w_per_kg"]).ravel()
     else:
         grid = np.asarray(truth["p"])[:, None]
