@@ -22,7 +22,7 @@ from bilo.backend import GroundTruth
 TOLERANCE = 0.05
 
 
-def _settings(rows: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
+def settings_of(rows: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
     """The records' settings under `key` as an array of shape (n, number of parameters)."""
     return np.array([np.atleast_1d(r[key]) for r in rows], dtype=float)
 
@@ -35,7 +35,7 @@ def time_to_within(
     """Minutes until p_k is within `tolerance` of `optimum` for good; None if never."""
     if not rows:
         return None
-    distance = np.linalg.norm(_settings(rows, "p_k") - np.atleast_1d(optimum), axis=1)
+    distance = np.linalg.norm(settings_of(rows, "p_k") - np.atleast_1d(optimum), axis=1)
     outside = distance > tolerance
     if outside[-1]:
         return None
@@ -49,7 +49,7 @@ def regret(rows: Sequence[Mapping[str, Any]], truth: GroundTruth) -> float:
     """The session's metabolic regret in J/kg (see the module docstring)."""
     if not rows:
         return 0.0
-    settings = _settings(rows, "p_i")
+    settings = settings_of(rows, "p_i")
     h = np.array([r["h_s"] for r in rows], dtype=float)
     best = float(truth.cost(truth.optimum)[0])
     return float(np.sum(h * (truth.cost(settings) - best)))

@@ -17,6 +17,7 @@ import numpy as np
 from bilo import records, sscm
 from bilo.backend import net_from_json
 from bilo.errors import ConfigError
+from bilo.metrics import settings_of
 from bilo.optimizers.koller import window_estimate
 from bilo.sensor import FloatArray, propagate
 
@@ -70,11 +71,6 @@ def _column(rows: list[dict[str, Any]], key: str) -> FloatArray:
     return np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
 
 
-def _settings(rows: list[dict[str, Any]], key: str) -> FloatArray:
-    """The records' settings under `key`, shape (n, number of parameters)."""
-    return np.array([np.atleast_1d(r[key]) for r in rows], dtype=float)
-
-
 def plot_run(folder: Path) -> list[Path]:
     """`breaths.png` (Fig. 6-like) and `fits.png` (Fig. 7-like) of an optimization run."""
     plt = _pyplot()
@@ -86,7 +82,7 @@ def plot_run(folder: Path) -> list[Path]:
     tau = summary.get("tau_s") or 42.0
     parameters = summary.get("parameters") or ["onset"]
     t_min = _column(rows, "t_s") / 60.0
-    y, p_i, p_k = _column(rows, "y"), _settings(rows, "p_i"), _settings(rows, "p_k")
+    y, p_i, p_k = _column(rows, "y"), settings_of(rows, "p_i"), settings_of(rows, "p_k")
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True, height_ratios=[3, 2])
     top.plot(t_min, y, ".", ms=3, color="tab:blue", alpha=0.6, label="measured breaths $\\hat y_i$")
@@ -308,7 +304,7 @@ def plot_study(folder: Path) -> Path:
                 continue
             t = _column(rows, "t_s") / 60.0
             start = np.array(list(run["setting_start"].values()), dtype=float)
-            p_k = np.vstack([start, _settings(rows, "p_k")])
+            p_k = np.vstack([start, settings_of(rows, "p_k")])
             optimum = np.array(list(run["setting_optimum"].values()), dtype=float)
             index = np.searchsorted(t, grid, side="right")
             curves.append(np.linalg.norm(p_k[index] - optimum, axis=1))

@@ -102,11 +102,8 @@ def start_setting(spec: RunSpec) -> tuple[float, ...]:
     given by `spec.start` if set)."""
     rng = np.random.default_rng([spec.seed, spec.subject, _STREAM_START])
     bounds = search_bounds(spec)
-    if len(spec.parameters) == 1:
-        # One scalar draw: the starts of one-parameter sessions of earlier releases.
-        start = [float(rng.uniform(bounds.low[0], bounds.high[0]))]
-    else:
-        start = [float(v) for v in rng.uniform(bounds.low, bounds.high)]
+    # One value per parameter; with one parameter the very draw of earlier releases.
+    start = [float(v) for v in rng.uniform(bounds.low, bounds.high)]
     if spec.start is not None:
         start[0] = spec.start
     return tuple(start)
