@@ -153,7 +153,7 @@ class SimBackend(Backend):
         walker = self._walker
         if walker is None:
             return h, self._truth.standing_w_per_kg
-        dt = walker.config.substeps * walker.model.opt.timestep
+        dt = walker.tick_s
         ticks = max(1, round(h / dt))
         energy = walker.metabolics.energy_j
         start = walker.time

@@ -29,6 +29,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         help="scored walking time after a 20 s warm-up (default 1)",
     )
     parser.add_argument(
+        "--person",
+        choices=("tracking", "reflex"),
+        default="tracking",
+        help="the gait controller: tracking (default) or reflex (muscles with compliant "
+        "tendons under Geyer and Herr's reflexes; slower, experimental)",
+    )
+    parser.add_argument(
         "--assist-fraction",
         type=float,
         default=0.5,
@@ -60,6 +67,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         p=args.p,
         minutes=args.minutes,
         assist_fraction=args.assist_fraction,
+        person=args.person,
     )
     if args.rerun is None and not args.rerun_spawn:
         return walk(config, progress)

@@ -15,6 +15,9 @@ Gross power = standing power + sum over joints of  max(P_ce, 0) / ETA_POSITIVE
   208:4715-4725, in vivo during walking and hopping) and a 5 cm plantarflexor moment arm
   (Maganaris, Baltzopoulos and Sargeant 1998, J Physiol 510:977-985), for a 72 kg subject.
   Hip and knee are charged as rigid joints.
+* A person made of muscles (`sim.reflex`) has its tendons in the physics: then the same
+  efficiencies are charged on its fibres' own work, muscle by muscle (`fibres` in `sample`), and
+  no tendon is inferred from the joints.
 * Standing: 1.4 W/kg gross, the middle of the 1.3-1.6 W/kg that people spend standing quietly
   (e.g. Waters and Mulroy 1999, Gait Posture 9:207-231; `physiology.md`). Walking's gross is
   standing plus the work term, so net (gross - standing) is the work term alone.
@@ -25,6 +28,8 @@ reported beside the model's figure.
 """
 
 from dataclasses import dataclass
+
+import numpy as np
 
 from bilo.validation import check_range
 
@@ -80,15 +85,30 @@ class MetabolicModel:
         self.raw_energy_j = 0.0
         self.duration_s = 0.0
 
-    def sample(self, dt: float, torques: list[float], velocities: list[float]) -> float:
-        """Charge one tick of the person's joint torques (N m) and velocities (rad/s); W gross."""
+    def sample(
+        self,
+        dt: float,
+        torques: list[float],
+        velocities: list[float],
+        fibres: np.ndarray | None = None,
+    ) -> float:
+        """Charge one tick of the person's joint torques (N m) and velocities (rad/s); W gross.
+
+        `fibres`: the power of each muscle's fibres (W) for a person made of muscles, charged
+        in place of the joints' work (see the module docstring).
+        """
         inv_pos = 1.0 / self.config.eta_positive
         inv_neg = 1.0 / self.config.eta_negative
         cost = 0.0
         raw = 0.0
+        if fibres is not None:
+            positive = float(np.maximum(fibres, 0.0).sum())
+            cost = (positive * inv_pos + (positive - float(fibres.sum())) * inv_neg) * dt
         for j in range(6):
             work = torques[j] * velocities[j] * dt
             raw += work * inv_pos if work > 0 else -work * inv_neg
+            if fibres is not None:
+                continue
             if j in ANKLE_INDICES:
                 side = 0 if j == 2 else 1
                 # The ankle is dorsiflexion-positive: the tendon carries plantarflexion moments.

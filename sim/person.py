@@ -93,6 +93,11 @@ class Person(Protocol):
         The gains come negated, as MuJoCo's affine bias parameters, to save a copy per tick.
         """
 
+    def fibre_power(self) -> np.ndarray | None:
+        """Mechanical power of the person's muscle fibres over the last tick (W), for a person
+        made of muscles; None for one driven by joint torques, whose fibres' work the metabolic
+        model infers from the joints (`sim.metabolics`)."""
+
 
 @dataclass(frozen=True)
 class TrackingGains:
@@ -199,6 +204,9 @@ class TrackingPerson:
     @property
     def trunk_lean_rad(self) -> float:
         return self.gains.torso_lean_deg * DEG
+
+    def fibre_power(self) -> None:
+        return None
 
     def phase(self, side: str, time: float) -> float:
         """Time since the leg's heel strike over the preferred stride time, clamped below 1."""

@@ -130,7 +130,7 @@ class WalkRecorder:
         if walker is not self.walker:
             self.walker = walker
             self._events_seen = len(walker.events)
-            self._tick_s = walker.config.substeps * walker.model.opt.timestep
+            self._tick_s = walker.tick_s
             self._slack_s = _SLACK_TICKS * self._tick_s
             # The first samples come after the first tick, and the rest evenly after them.
             self._next_scalar = self._next_pose = walker.time + self._tick_s

@@ -19,7 +19,7 @@ from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.recording import WalkRecorder
 from sim.subjects import subject as make_subject
-from sim.walker import Walker, WalkerConfig
+from sim.walker import PersonKind, Walker, WalkerConfig
 
 ExoMode = Literal["none", "unpowered", "powered"]
 TICKS_PER_CHUNK = 250
@@ -38,6 +38,8 @@ class WalkConfig:
         warmup_s: unassisted walking before the scored window.
         assist_fraction: the device's sizing (`ExoConfig.assist_fraction`): its torque at ON
             pressure and peak late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
+        person: the gait controller (`WalkerConfig.person`): "tracking" (the default, route (a))
+            or "reflex" (muscles and reflexes, route (b); see `experiments/reflex_search/`).
     """
 
     subject: int = 0
@@ -46,6 +48,7 @@ class WalkConfig:
     minutes: float = 1.0
     warmup_s: float = 20.0
     assist_fraction: float = 0.5
+    person: PersonKind = "tracking"
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)
@@ -58,6 +61,7 @@ class WalkConfig:
         check_range("minutes", self.minutes, 0.0, 600.0, low_open=True)
         check_range("warmup_s", self.warmup_s, 5.0, 600.0)
         check_range("assist_fraction", self.assist_fraction, 0.0, 1.0, low_open=True)
+        WalkerConfig(person=self.person)  # checks the person's name, with its message
 
 
 def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
@@ -66,7 +70,7 @@ def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
     data = mujoco.MjData(model)
     data.qpos[:] = walker.start_qpos
     data.qvel[:] = walker.start_qvel
-    substeps = walker.config.substeps
+    substeps = walker.config.ticks
     calls = steps // substeps
     begin = time.perf_counter()
     for _ in range(calls):
@@ -81,10 +85,10 @@ def walk(
 
     With a `recorder`, the walk is recorded at its rates (timeline: walking time).
     """
-    person = make_subject(config.subject)
-    mass = person.body.mass_kg
+    walking = make_subject(config.subject)
+    mass = walking.body.mass_kg
     exo = None if config.exo == "none" else ExoConfig(assist_fraction=config.assist_fraction)
-    walker = Walker(person, WalkerConfig(), exo=exo)
+    walker = Walker(walking, WalkerConfig(person=config.person), exo=exo)
     if recorder is not None:
         recorder.follow(walker)
     bare = bare_steps_per_s(walker)
@@ -107,6 +111,7 @@ def walk(
     steps = walker.physics_steps
     return {
         "subject": config.subject,
+        "person": config.person,
         "p": config.p,
         "exo": config.exo,
         "minutes": config.minutes,
@@ -130,7 +135,7 @@ def walk(
             "hip": _finite(scored.late_stance_work_share_hip),
         },
         "strides": scored.strides,
-        "height_m": person.body.height_m,
+        "height_m": walking.body.height_m,
         "mass_kg": mass,
         "physics_steps": steps,
         "steps_per_s": steps / wall,

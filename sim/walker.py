@@ -12,6 +12,7 @@ torque through `Person.control`, and `joint_torques` stays the person's own.
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -25,6 +26,7 @@ from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
 from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
+from sim.reflex import ReflexPerson
 from sim.subjects import Subject
 
 # Preferred stride time at 1.2 m/s for the nominal subject (Winter 1991: natural cadence about
@@ -35,21 +37,44 @@ NOMINAL_LEG_M = 0.530 * 1.794
 LATE_STANCE = 0.4
 
 
+PersonKind = Literal["tracking", "reflex"]
+# Control ticks of each person, in physics steps of the model's 2 ms: the tracking person's PD
+# law runs inside every physics step, so 8 ms ticks suffice; the reflex person's 5 ms hip delay
+# and its muscles' dynamics need 4 ms (at 8 ms it falls within seconds).
+DEFAULT_SUBSTEPS = {"tracking": 4, "reflex": 2}
+MAX_SUBSTEPS = {"tracking": 20, "reflex": 2}
+
+
 @dataclass(frozen=True)
 class WalkerConfig:
     """How the walker is run.
 
     Attributes:
-        substeps: physics steps per control tick (physics runs at the model's 1 ms).
+        person: the gait controller: "tracking" (`sim.person.TrackingPerson`, route (a) of
+            issue 3) or "reflex" (`sim.reflex.ReflexPerson`, muscles and reflexes, route (b)).
+        substeps: physics steps per control tick; None for the person's default
+            (`DEFAULT_SUBSTEPS`).
         fall_height: the hip falling below this fraction of the leg length is a fall.
     """
 
-    substeps: int = 4
+    person: PersonKind = "tracking"
+    substeps: int | None = None
     fall_height: float = 0.7
 
     def __post_init__(self) -> None:
-        check_int("substeps", self.substeps, 1, 20)
+        if self.person not in DEFAULT_SUBSTEPS:
+            raise ConfigError(f"person must be tracking or reflex (got {self.person!r})")
+        if self.substeps is None:
+            # Frozen: the resolved default is stored once, so readers always see an int.
+            object.__setattr__(self, "substeps", DEFAULT_SUBSTEPS[self.person])
+        check_int("substeps", self.substeps, 1, MAX_SUBSTEPS[self.person])
         check_range("fall_height", self.fall_height, 0.3, 0.95)
+
+    @property
+    def ticks(self) -> int:
+        """Physics steps per control tick (`substeps`, resolved)."""
+        assert self.substeps is not None
+        return self.substeps
 
 
 class Walker:
@@ -77,17 +102,24 @@ class Walker:
         self.plates = ForcePlates(self.model, detector)
         body = subject.body
         stride = NOMINAL_STRIDE_S * math.sqrt(body.leg_length / NOMINAL_LEG_M)
-        # `person` replaces the default tracking controller (any `Person`); `gains` tune the
-        # default one.
-        self.person: Person = person or TrackingPerson(
-            body.mass_kg,
-            body.thigh_length,
-            body.shank_length,
-            body.leg_length,
-            stride,
-            subject.adapt_strides,
-            gains,
-        )
+        # `person` replaces the configured controller (any `Person`); `gains` tune the
+        # tracking one.
+        self.person: Person
+        if person is not None:
+            self.person = person
+        elif self.config.person == "reflex":
+            tick = self.config.ticks * float(self.model.opt.timestep)
+            self.person = ReflexPerson(body.mass_kg, body.height_m, stride, tick)
+        else:
+            self.person = TrackingPerson(
+                body.mass_kg,
+                body.thigh_length,
+                body.shank_length,
+                body.leg_length,
+                stride,
+                subject.adapt_strides,
+                gains,
+            )
         # The device's controller sees the same force-plate events as the gait recorder.
         self.device = (
             Exoskeleton(self.model, self.data, exo, body.mass_kg) if exo is not None else None
@@ -103,6 +135,11 @@ class Walker:
     @property
     def time(self) -> float:
         return float(self.data.time)
+
+    @property
+    def tick_s(self) -> float:
+        """Duration of one control tick, s."""
+        return self.config.ticks * float(self.model.opt.timestep)
 
     @property
     def physics_steps(self) -> int:
@@ -166,7 +203,7 @@ class Walker:
         m, d = self.model, self.data
         person, plates = self.person, self.plates
         bias = m.actuator_biasprm
-        substeps = self.config.substeps
+        substeps = self.config.ticks
         device = self.device
         exo = (0.0, 0.0)
         # root_z slides relative to the pelvis body's rest height.
@@ -203,7 +240,9 @@ class Walker:
             )
             dt = substeps * m.opt.timestep
             self.gait.sample(dt, torques, velocities, exo, late)
-            self.metabolic_power_w = self.metabolics.sample(dt, torques, velocities)
+            self.metabolic_power_w = self.metabolics.sample(
+                dt, torques, velocities, person.fibre_power()
+            )
             mujoco.mj_step(m, d, nstep=substeps)
             if d.time < time:
                 # MuJoCo resets the state when it diverges (NaN, singular inertia): that is a

@@ -67,7 +67,7 @@ def one_walk(number: int, mode: str, p: float | None, minutes: float) -> dict:
     person = subject(number)
     mass = person.body.mass_kg
     walker = Walker(person, exo=None if mode == "none" else ExoConfig())
-    walker.step(round(WARMUP_S / (walker.config.substeps * walker.model.opt.timestep)))
+    walker.step(round(WARMUP_S / walker.tick_s))
     if mode == "powered":
         walker.set_device("powered", p)
     start = walker.time
@@ -75,7 +75,7 @@ def one_walk(number: int, mode: str, p: float | None, minutes: float) -> dict:
     device = walker.device
     was_on = [False, False]
     onset_errors: list[float] = []
-    tick = walker.config.substeps * walker.model.opt.timestep
+    tick = walker.tick_s
     max_off_tension = 0.0
     while walker.time < end - 1e-9 and not walker.fell:
         walker.step()
@@ -127,7 +127,7 @@ def speed(number: int, blocks: int = 200, ticks: int = 50) -> dict:
             begin = time.perf_counter()
             walker.step(ticks)
             times[name].append(time.perf_counter() - begin)
-    steps = ticks * walkers["none"].config.substeps
+    steps = ticks * walkers["none"].config.ticks
     rate = {name: steps / statistics.median(t) for name, t in times.items()}
     return {
         "steps_per_s_without": rate["none"],

@@ -76,3 +76,13 @@ def test_walk_unpowered_wears_the_device_that_never_pulls(
 def test_walk_rejects_a_device_sized_to_nothing(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["walk", "--p", "0.3", "--assist-fraction", "0", "--quiet"]) == 2
     assert "assist_fraction must be in (0, 1]" in capsys.readouterr().err
+
+
+def test_walk_with_the_reflex_person(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["walk", "--person", "reflex", "--minutes", "0.05", "--json", "--quiet"]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["person"] == "reflex"
+    assert not result["fell"]
+    # Its metabolic figure is charged on the muscle fibres, so it differs from the joints'.
+    assert result["metabolic_net_w_per_kg"] != result["metabolic_raw_rigid_net_w_per_kg"]

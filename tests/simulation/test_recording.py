@@ -35,7 +35,7 @@ def test_a_recorded_sim_session_shows_the_walker_on_the_breaths_timeline(
     walker = backend.walker
     assert walker is not None
     got = read_rrd(rrd)
-    ticks = round((walker.time - PREROLL_S) / (walker.config.substeps * walker.model.opt.timestep))
+    ticks = round((walker.time - PREROLL_S) / walker.tick_s)
     times, grf = got["/gait/grf/r"]
     # The scalars at 62.5 Hz by default: every second control tick.
     assert len(times) == pytest.approx(ticks / 2, abs=1)
@@ -130,6 +130,6 @@ def test_a_run_records_at_the_rates_it_is_given(terrain, tmp_path, read_rrd):
     walker = backend.walker
     got = read_rrd(rrd)
     walked = walker.time - PREROLL_S
-    ticks = round(walked / (walker.config.substeps * walker.model.opt.timestep))
+    ticks = round(walked / walker.tick_s)
     assert len(got["/gait/grf/r"][0]) == pytest.approx(ticks, abs=1)  # every control tick
     assert len(got["/walker/geoms/torso"][0]) == pytest.approx(walked * 20.0, abs=2)

@@ -1,0 +1,62 @@
+"""Re-key the shipped landscapes after a code change that leaves the default physics as it was.
+
+The cache key (`sim.landscape.code_key`) hashes every physics module, so any edit there, even one
+that the default walker never runs (a second person model, an optional argument), makes the
+shipped landscapes stale, and re-measuring all of them takes an hour on 2 cores. This script
+re-measures the onset landscape and the surface of the subjects given, compares every number with
+the shipped file bit for bit, and only if all agree writes the new key into every shipped file:
+
+    python experiments/landscapes/rekey.py --subjects 0 7
+
+The simulation is deterministic, so a change that alters the physics of any subject shows in
+these; where one differs, nothing is written and the landscapes must be shipped again
+(`ship.py`).
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from bilo import records
+from sim import landscape
+from sim.landscape import LandscapeConfig, SurfaceConfig
+from sim.subjects import subject
+
+PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
+
+
+def _without_key(data: dict[str, object]) -> dict[str, object]:
+    return {k: v for k, v in data.items() if k != "key"}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--subjects", type=int, nargs="+", default=[0, 7])
+    args = parser.parse_args()
+    configs = (LandscapeConfig(), SurfaceConfig())
+    measure = (landscape.compute, landscape.compute_surface)
+    for config, compute in zip(configs, measure, strict=True):
+        for number in args.subjects:
+            path = PACKAGE_DIR / landscape.file_name(number, config)
+            shipped = json.loads(path.read_text())
+            # A round trip through JSON, as the shipped file was written.
+            fresh = json.loads(json.dumps(compute(subject(number), config).to_json()))
+            if _without_key(fresh) != _without_key(shipped):
+                print(f"{path.name}: differs from a fresh measurement; ship again", file=sys.stderr)
+                return 1
+            print(f"{path.name}: identical to a fresh measurement")
+    for config in configs:
+        key = landscape.code_key(config)
+        kind = landscape.file_name(0, config).split("-")[0]
+        files = sorted(PACKAGE_DIR.glob(f"{kind}-*.json"))
+        for path in files:
+            data = json.loads(path.read_text())
+            data["key"] = key
+            records.write_json(path, data)
+        print(f"{len(files)} {kind} files now carry key {key}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,429 @@
+"""Route (b) of issue 3: a reflex-driven neuromuscular person (Geyer and Herr 2010).
+
+Seven Hill-type muscle-tendon units per leg (soleus SOL, tibialis anterior TA, gastrocnemius GAS,
+vasti VAS, hamstrings HAM, gluteals GLU, hip flexors HFL) with compliant tendons drive the hips,
+knees and ankles; their stimulations come from the reflex laws of H. Geyer and H. Herr, "A
+muscle-reflex model that encodes principles of legged mechanics produces human walking dynamics
+and muscle activities", IEEE Trans Neural Syst Rehabil Eng 18:263-273 (2010), with neural delays.
+
+Muscle-tendon unit (Geyer, Seyfarth and Blickhan 2003, Proc R Soc B 270:2173-2183):
+
+* contractile element force  F_ce = a F_max f_l(l_ce) f_v(v_ce), with
+  f_l = exp(c |(l_ce - l_opt) / (w l_opt)|^3), w = 0.56, c = ln 0.05, and the Hill-type
+  f_v = (v_max - v) / (v_max + K v) for shortening (v < 0, v_max < 0, K = 5),
+  f_v = N + (N - 1) (v_max + v) / (7.56 K v - v_max) for lengthening (N = 1.5);
+* series elastic element (the tendon)  F_se = F_max (eps / eps_ref)^2 for eps > 0, eps_ref = 0.04;
+* massless fibres: F_ce = F_se, solved for v_ce and integrated for l_ce;
+* activation  da/dt = (S - a) / tau_a, tau_a = 10 ms; stimulations clamped to [0.01, 1].
+
+Geometry: at the ankle and knee the moment arm is r(theta) = r0 cos(theta - theta_max), at the
+hip it is constant; the unit's length changes by rho r d(theta) (rho: pennation and compliance of
+the paths). The muscle constants are Geyer and Herr's Table I for an 80 kg, 1.80 m person,
+scaled here with body mass (forces) and height (lengths and moment arms).
+
+Metabolic cost: `fibre_power` gives each fibre's mechanical power, which `sim.metabolics`
+charges at the efficiencies of positive and negative muscle work, so that the tendons store and
+return energy at no cost. `heat_j` accumulates the muscles' activation and maintenance heat,
+1.28 %FT + 25 W per kg of muscle at full activation (Umberger, Gerritsen and Martin 2003, Comput
+Methods Biomech Biomed Engin 6:99-111; 50% fast fibres) times that model's aerobic factor 1.5,
+proportional to activation (Bhargava, Pandy and Anderson 2004, J Biomech 37:81-88), with muscle
+mass = F_max / sigma * l_opt * density (sigma = 0.25 MPa, density 1059.7 kg/m^3, Umberger et
+al. 2003). It is not added to the metabolic figure, whose efficiencies already include the heat
+of working muscle; the gain search uses it as an effort measure, without which co-contraction
+(isometric, so free of work) would cost nothing.
+"""
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from bilo.validation import check_range
+from sim.body import SIDES
+from sim.forceplate import GaitEvent
+
+DEG = math.pi / 180.0
+GRAVITY = 9.81
+REFERENCE_MASS_KG = 80.0
+REFERENCE_HEIGHT_M = 1.80
+MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "GLU", "HFL")
+SOL, TA, GAS, VAS, HAM, GLU, HFL = range(7)
+# (F_max N, v_max l_opt/s, l_opt m, l_slack m): Geyer and Herr 2010, Table I.
+UNITS = {
+    "SOL": (4000.0, 6.0, 0.04, 0.26),
+    "TA": (800.0, 12.0, 0.06, 0.24),
+    "GAS": (1500.0, 12.0, 0.05, 0.40),
+    "VAS": (6000.0, 12.0, 0.08, 0.23),
+    "HAM": (3000.0, 12.0, 0.10, 0.31),
+    "GLU": (1500.0, 12.0, 0.11, 0.13),
+    "HFL": (2000.0, 12.0, 0.11, 0.10),
+}
+# Paths, per muscle and joint (0 hip, 1 knee, 2 ankle): (direction, r0 m, theta_max deg or None
+# for a constant arm, theta_ref deg, rho). Direction +1: the muscle's tension turns the joint
+# towards positive angles (hip flexion, knee flexion, ankle dorsiflexion). Angles are this model's
+# (Geyer and Herr's phi converted: hip and knee theta = 180 - phi, ankle theta = 90 - phi).
+PATHS = {
+    "SOL": ((2, -1, 0.05, -20.0, 10.0, 0.5),),
+    "TA": ((2, +1, 0.04, 10.0, -20.0, 0.7),),
+    "GAS": ((2, -1, 0.05, -20.0, 10.0, 0.7), (1, +1, 0.05, 40.0, 15.0, 0.7)),
+    "VAS": ((1, -1, 0.06, 15.0, 55.0, 0.7),),
+    "HAM": ((1, +1, 0.05, None, 0.0, 0.7), (0, -1, 0.08, None, 25.0, 0.7)),
+    "GLU": ((0, -1, 0.10, None, 30.0, 0.5),),
+    "HFL": ((0, +1, 0.10, None, 0.0, 0.5),),
+}
+W_FL = 0.56
+C_FL = math.log(0.05)
+K_FV = 5.0
+N_FV = 1.5
+EPS_REF = 0.04
+TAU_ACT_S = 0.01
+MIN_STIM = 0.01
+NEWTON_ITERATIONS = 4
+# Neural delays one way (Geyer and Herr 2010): hip 5 ms, knee 10 ms, ankle 20 ms.
+DELAY_S = {"hip": 0.005, "knee": 0.010, "ankle": 0.020}
+MAINTENANCE_W_PER_KG = (1.28 * 50.0 + 25.0) * 1.5
+SPECIFIC_TENSION_PA = 0.25e6
+MUSCLE_DENSITY = 1059.7
+
+
+@dataclass(frozen=True)
+class ReflexGains:
+    """Reflex gains and offsets (Geyer and Herr 2010, Table II, as starting values).
+
+    Force feedback gains are per unit of the muscle's F_max; length feedback gains per l_opt
+    above the offset `*_loff` (in l_opt); the trunk's PD is on its pitch (rad, rad/s) from the
+    vertical; `stance_load` scales the trunk reflex by the leg's load (body weights).
+    """
+
+    pre_sol: float = 0.0144
+    pre_ta: float = 0.0943
+    pre_gas: float = 0.0126
+    pre_vas: float = 0.024
+    pre_ham: float = 0.0212
+    pre_glu: float = 0.0657
+    pre_hfl: float = 0.009
+    g_sol: float = 6.0003
+    g_sol_ta: float = 0.7263
+    g_ta: float = 0.6568
+    ta_loff: float = 0.1652
+    g_gas: float = 2.3936
+    g_vas: float = 3.2562
+    knee_k: float = 1.4838
+    knee_off_deg: float = -4.9534
+    k_bw: float = 1.1306
+    delta_s: float = 0.557
+    trunk_kp: float = 1.2588
+    trunk_kd: float = 0.3703
+    trunk_ref_deg: float = 4.6226
+    g_hfl: float = 0.1128
+    hfl_loff: float = 0.1811
+    g_ham_hfl: float = 15.2948
+    ham_loff: float = 2.1115
+    k_lean: float = 0.5283
+    g_ham: float = 0.4172
+    g_glu: float = 0.2052
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            bound = 45.0 if f.name.endswith("_deg") else 20.0
+            check_range(
+                f.name, getattr(self, f.name), -bound if f.name.endswith("_deg") else 0.0, bound
+            )
+
+
+class Muscles:
+    """The 14 muscle-tendon units of both legs, state and maths vectorized over units."""
+
+    def __init__(self, mass_kg: float, height_m: float) -> None:
+        size = height_m / REFERENCE_HEIGHT_M
+        n = len(MUSCLES)
+        units = np.array([UNITS[m] for m in MUSCLES])
+        # Geyer and Herr shorten the paths' length changes by rho (pennation, path compliance)
+        # but not the moment arms, which breaks virtual work: the fibres would do less work than
+        # the joints. Dividing the unit's lengths by rho instead keeps every normalized length,
+        # strain and velocity of their model while the moment arm maps both force and motion.
+        rho = np.array([PATHS[m][0][-1] for m in MUSCLES])
+        self.f_max = np.tile(units[:, 0] * mass_kg / REFERENCE_MASS_KG, 2)
+        self.l_opt = np.tile(units[:, 2] * size / rho, 2)
+        self.l_slack = np.tile(units[:, 3] * size / rho, 2)
+        # v_max in m/s, negative (shortening).
+        self.v_max = -np.tile(units[:, 1], 2) * self.l_opt
+        fibre = np.tile(units[:, 2] * size, 2)
+        self.mass = self.f_max / SPECIFIC_TENSION_PA * fibre * MUSCLE_DENSITY
+        # Per unit and joint: direction, r0, theta_max (nan: constant arm), theta_ref.
+        self._terms: list[tuple[int, int, float, float, float, float]] = []
+        for leg in range(2):
+            for i, name in enumerate(MUSCLES):
+                for joint, direction, r0, t_max, t_ref, _ in PATHS[name]:
+                    self._terms.append(
+                        (
+                            leg * n + i,
+                            3 * leg + joint,
+                            float(direction),
+                            r0 * size,
+                            math.nan if t_max is None else t_max * DEG,
+                            t_ref * DEG,
+                        )
+                    )
+        self.l_ce = self.l_opt.copy()
+        self.activation = np.full(2 * n, MIN_STIM)
+        self.force = np.zeros(2 * n)
+        self.v_ce = np.zeros(2 * n)
+
+    def lengths_and_arms(self, angles: list[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Unit lengths (m) and signed moment arms (units x 6 joints, m) at joint `angles`."""
+        length = self.l_opt + self.l_slack
+        arms = np.zeros((len(length), 6))
+        for unit, joint, direction, r0, t_max, t_ref in self._terms:
+            theta = angles[joint]
+            if t_max != t_max:
+                arm = r0
+                change = r0 * (theta - t_ref)
+            else:
+                arm = r0 * math.cos(theta - t_max)
+                change = r0 * (math.sin(theta - t_max) - math.sin(t_ref - t_max))
+            # Moving the joint the way the muscle pulls shortens it.
+            length[unit] -= direction * change
+            arms[unit, joint] = direction * arm
+        return length, arms
+
+    def settle(self, l_mtc: np.ndarray) -> None:
+        """Start with slack-free tendons carrying the pre-stimulated fibres' isometric force."""
+        self.l_ce = np.clip(l_mtc - self.l_slack, 0.5 * self.l_opt, 1.5 * self.l_opt)
+
+    def step(
+        self,
+        dt: float,
+        stimulation: np.ndarray,
+        l_mtc: np.ndarray,
+        iterations: int = NEWTON_ITERATIONS,
+    ) -> np.ndarray:
+        """Advance activation and fibre length by `dt` at unit lengths `l_mtc`; tendon forces.
+
+        The fibre length is integrated implicitly (backward Euler): the new length is the root
+        of F_se(l) = a F_max f_l f_v((l - l_old) / dt), found by Newton's method on this
+        monotone function. An explicit step overshoots when a slack tendon lets the fibre
+        shorten at v_max, and the stiff tendon then rings with large spurious fibre work.
+        """
+        stim = np.clip(stimulation, MIN_STIM, 1.0)
+        self.activation += (stim - self.activation) * (1.0 - math.exp(-dt / TAU_ACT_S))
+        l_opt, l_slack, f_max, v_max = self.l_opt, self.l_slack, self.f_max, self.v_max
+        old = self.l_ce
+        f_l = np.exp(C_FL * np.abs((old - l_opt) / (W_FL * l_opt)) ** 3)
+        iso = self.activation * f_max * f_l
+        # The root lies between the lengths reached at v_max shortening and at |v_max|
+        # lengthening; the residual falls with the length, so each iterate narrows the bracket
+        # and a Newton step that leaves it is replaced by bisection. From the isometric guess,
+        # four iterations agree with a converged solution to within 0.5% of F_max under
+        # walking-like stimulations (tests/simulation/test_reflex.py).
+        low, high = old + v_max * dt, old - v_max * dt
+        length = old.copy()
+        scale = f_max / (EPS_REF * EPS_REF * l_slack * l_slack)
+        for _ in range(iterations):
+            stretch = np.maximum(l_mtc - length - l_slack, 0.0)
+            v = (length - old) / dt
+            f_v, slope = _force_velocity(v, v_max)
+            residual = scale * stretch * stretch - iso * f_v
+            above = residual > 0.0
+            low = np.where(above, length, low)
+            high = np.where(above, high, length)
+            newton = length + residual / (2.0 * scale * stretch + iso * slope / dt)
+            inside = (newton >= low) & (newton <= high)
+            length = np.where(inside, newton, 0.5 * (low + high))
+        self.l_ce = np.clip(length, 0.4 * l_opt, 1.6 * l_opt)
+        self.v_ce = (self.l_ce - old) / dt
+        stretch = np.maximum(l_mtc - self.l_ce - l_slack, 0.0)
+        self.force = scale * stretch * stretch
+        return self.force
+
+    def contractile_power(self) -> np.ndarray:
+        """Each fibre's mechanical power, W (positive when shortening under load)."""
+        return -self.force * self.v_ce
+
+    def maintenance_heat(self) -> float:
+        """Activation and maintenance heat of all units, W (see the module docstring)."""
+        return float(MAINTENANCE_W_PER_KG * (self.activation * self.mass).sum())
+
+    def tendon_stiffness(self, l_mtc: np.ndarray) -> np.ndarray:
+        """dF_se / dl_mtc at fixed fibre length, N/m."""
+        strain = np.maximum((l_mtc - self.l_ce - self.l_slack) / self.l_slack, 0.0)
+        return 2.0 * self.f_max * strain / (EPS_REF**2 * self.l_slack)
+
+
+def _force_velocity(v: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hill's f_v and its slope d f_v / d v (module docstring; v_max < 0, v < 0 shortening)."""
+    short_den = v_max + K_FV * np.minimum(v, 0.0)
+    long_den = 7.56 * K_FV * np.maximum(v, 0.0) - v_max
+    shortening = v < 0.0
+    f_v = np.where(
+        shortening,
+        (v_max - v) / short_den,
+        N_FV + (N_FV - 1.0) * (v_max + v) / long_den,
+    )
+    slope = np.where(
+        shortening,
+        -v_max * (1.0 + K_FV) / (short_den * short_den),
+        -(N_FV - 1.0) * v_max * (1.0 + 7.56 * K_FV) / (long_den * long_den),
+    )
+    return f_v, slope
+
+
+class _Delay:
+    """A fixed delay of whole control ticks for a vector signal."""
+
+    def __init__(self, ticks: int, size: int) -> None:
+        self._buffer: deque[np.ndarray] = deque(
+            [np.zeros(size) for _ in range(max(ticks, 0) + 1)], maxlen=max(ticks, 0) + 1
+        )
+
+    def push(self, value: np.ndarray) -> np.ndarray:
+        self._buffer.append(value.copy())
+        return self._buffer[0]
+
+
+class ReflexPerson:
+    """Route (b): muscles with compliant tendons under Geyer and Herr's reflexes.
+
+    Implements `sim.person.Person`. Each control tick the muscles advance by the tick, their
+    tendon forces become joint torques, and within the tick the torque follows the joints through
+    the tendons' stiffness (an affine law evaluated inside every physics step).
+    """
+
+    def __init__(
+        self,
+        mass_kg: float,
+        height_m: float,
+        stride_time_s: float,
+        tick_s: float,
+        gains: ReflexGains | None = None,
+        target_speed_mps: float = 1.2,
+    ) -> None:
+        self.gains = gains or ReflexGains()
+        self.mass = mass_kg
+        self.weight = mass_kg * GRAVITY
+        self.target_speed = target_speed_mps
+        self.nominal_stride = stride_time_s
+        self.tick = tick_s
+        self.muscles = Muscles(mass_kg, height_m)
+        self._ticks = {k: round(v / tick_s) for k, v in DELAY_S.items()}
+        self.reset(0.0)
+
+    @property
+    def trunk_lean_rad(self) -> float:
+        return self.gains.trunk_ref_deg * DEG
+
+    def reset(self, time: float) -> None:
+        n = 2 * len(MUSCLES)
+        self.stance = {"r": True, "l": True}
+        self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
+        self.stride_time = self.nominal_stride
+        self._force_delay = {k: _Delay(t, n) for k, t in self._ticks.items()}
+        self._length_delay = {k: _Delay(t, n) for k, t in self._ticks.items()}
+        self._started = False
+        self.heat_j = 0.0
+        self._ctrl = [0.0] * 6
+        self._kp = [0.0] * 6
+        self._kd = [0.0] * 6
+        self.muscles.activation[:] = MIN_STIM
+        self.muscles.force[:] = 0.0
+        self.muscles.v_ce[:] = 0.0
+
+    @property
+    def commands(self) -> tuple[list[float], list[float], list[float]]:
+        return self._ctrl, self._kp, self._kd
+
+    def fibre_power(self) -> np.ndarray:
+        return self.muscles.contractile_power()
+
+    def phase(self, side: str, time: float) -> float:
+        return min((time - self.last_hs[side]) / self.stride_time, 0.999)
+
+    def control(
+        self,
+        time: float,
+        qpos: list[float],
+        qvel: list[float],
+        grf: tuple[float, float],
+        events: list[GaitEvent],
+        exo_torque: tuple[float, float],
+    ) -> None:
+        g = self.gains
+        muscles = self.muscles
+        angles = qpos[3:9]
+        l_mtc, arms = muscles.lengths_and_arms(angles)
+        if not self._started:
+            muscles.settle(l_mtc)
+            self._started = True
+        for event in events:
+            if event.kind == "heel_strike":
+                stride = event.time - self.last_hs[event.side]
+                if 0.6 < stride < 2.0:
+                    self.stride_time = stride
+                self.last_hs[event.side] = event.time
+                self.stance[event.side] = True
+            else:
+                self.stance[event.side] = False
+        f_norm = muscles.force / muscles.f_max
+        l_norm = muscles.l_ce / muscles.l_opt
+        f_ankle = self._force_delay["ankle"].push(f_norm)
+        f_knee = self._force_delay["knee"].push(f_norm)
+        f_hip = self._force_delay["hip"].push(f_norm)
+        l_ankle = self._length_delay["ankle"].push(l_norm)
+        l_hip = self._length_delay["hip"].push(l_norm)
+        pitch, pitch_d = qpos[2], qvel[2]
+        lean = pitch - g.trunk_ref_deg * DEG
+        stim = np.empty(2 * len(MUSCLES))
+        both = self.stance["r"] and self.stance["l"]
+        for leg, side in enumerate(SIDES):
+            o = 7 * leg
+            other = SIDES[1 - leg]
+            knee = angles[3 * leg + 1]
+            knee_d = qvel[3 + 3 * leg + 1]
+            # In double support the leg that landed first is the trailing one.
+            trailing = both and self.last_hs[side] < self.last_hs[other]
+            s = stim[o : o + 7]
+            if self.stance[side]:
+                load = grf[leg] / self.weight
+                s[SOL] = g.pre_sol + g.g_sol * f_ankle[o + SOL]
+                s[TA] = (
+                    g.pre_ta
+                    + g.g_ta * max(l_ankle[o + TA] - g.ta_loff, 0.0)
+                    - g.g_sol_ta * f_ankle[o + SOL]
+                )
+                s[GAS] = g.pre_gas + g.g_gas * f_ankle[o + GAS]
+                s[VAS] = g.pre_vas + g.g_vas * f_knee[o + VAS]
+                # Knee near full extension and extending: the vasti are inhibited.
+                if knee < g.knee_off_deg * DEG and knee_d < 0.0:
+                    s[VAS] -= g.knee_k * (g.knee_off_deg * DEG - knee)
+                if trailing:
+                    s[VAS] -= g.k_bw * grf[1 - leg] / self.weight
+                balance = g.trunk_kp * lean + g.trunk_kd * pitch_d
+                s[HAM] = g.pre_ham + max(balance, 0.0) * load
+                s[GLU] = g.pre_glu + max(balance, 0.0) * load
+                s[HFL] = g.pre_hfl + max(-balance, 0.0) * load
+                if trailing:
+                    s[HFL] += g.delta_s
+                    s[GLU] -= g.delta_s
+            else:
+                s[SOL] = g.pre_sol
+                s[GAS] = g.pre_gas
+                s[VAS] = g.pre_vas
+                s[TA] = g.pre_ta + g.g_ta * max(l_ankle[o + TA] - g.ta_loff, 0.0)
+                s[HFL] = (
+                    g.pre_hfl
+                    + g.k_lean * lean
+                    + g.g_hfl * max(l_hip[o + HFL] - g.hfl_loff, 0.0)
+                    - g.g_ham_hfl * max(l_hip[o + HAM] - g.ham_loff, 0.0)
+                )
+                s[HAM] = g.pre_ham + g.g_ham * f_hip[o + HAM]
+                s[GLU] = g.pre_glu + g.g_glu * f_hip[o + HAM]
+        forces = muscles.step(self.tick, stim, l_mtc)
+        self.heat_j += muscles.maintenance_heat() * self.tick
+        torque = forces @ arms
+        # Within the tick the tendons stretch with the joints: d(tau)/d(theta) = -sum k r^2.
+        stiffness = -(muscles.tendon_stiffness(l_mtc)[:, None] * arms * arms).sum(axis=0)
+        ctrl, kp = self._ctrl, self._kp
+        for j in range(6):
+            kp[j] = float(stiffness[j])
+            ctrl[j] = float(torque[j]) - kp[j] * angles[j]
