@@ -12,8 +12,10 @@ the walk on. The cost:
   walked and count as falls at the start;
 * an unassisted walk that does not fall: squared distance from 1.2 m/s (100 per 0.05 m/s
   squared), squared distances outside narrowed ranges of toe off, peak ankle moment, stride time
-  and peak ankle power (1000 per range width squared, 100 for toe off), 20 x the net metabolic
-  power (the fibres' work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an effort measure);
+  and peak ankle power, and of the stance's peak dorsiflexion (people: about 10 degrees, Winter
+  1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull), each 1000 per
+  range width squared (100 for toe off); 40 x the net metabolic power (the fibres' work, W/kg)
+  and 5 x the muscles' maintenance heat (W/kg, an effort measure);
 * an assisted walk that does not fall costs nothing more.
 
     python experiments/reflex_search/search.py --start experiments/reflex_search/stage1.json \\
@@ -99,8 +101,22 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
     w = Walker(s, config, person=person, exo=None if onset is None else ExoConfig())
     upright = True
     heat0 = t0 = None
+    # The right ankle's largest dorsiflexion in each stance of the scored half, from 0.15 s after
+    # heel strike (the landing's dorsiflexed foot is not midstance), deg.
+    peaks: list[float] = []
+    was_stance = False
+    landed = 0.0
     while w.time < seconds and not w.fell:
-        w.step(25)
+        w.step(5)
+        if heat0 is not None:
+            stance = bool(person.stance["r"])
+            angle = math.degrees(float(w.data.qpos[5]))
+            if stance and not was_stance:
+                peaks.append(-90.0)
+                landed = w.time
+            elif stance and peaks and w.time - landed > 0.15:
+                peaks[-1] = max(peaks[-1], angle)
+            was_stance = stance
         powered = w.device is not None and w.device.mode == "powered"
         if onset is not None and not powered and w.time >= seconds / 3:
             w.set_device("powered", onset)
@@ -125,6 +141,7 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
             raw_net=w.metabolics.raw_net_w_per_kg(),
             net=w.metabolics.net_w_per_kg(),
             heat=(person.heat_j - heat0) / (w.time - t0) / s.body.mass_kg,
+            dorsiflexion=float(np.mean(peaks[1:-1])) if len(peaks) > 2 else math.nan,
         )
     return out
 
@@ -136,6 +153,7 @@ RANGES = (
     ("moment", 1.3, 1.7, 1000.0),
     ("stride", 1.0, 1.2, 1000.0),
     ("power", 2.5, 4.0, 1000.0),
+    ("dorsiflexion", 8.0, 14.0, 1000.0),
 )
 
 
@@ -156,7 +174,7 @@ def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float]) -> float:
             v = r[key]
             out = 1.0 if v != v else max(lo - v, 0.0, v - hi) / (hi - lo)
             total += weight * out**2
-        total += min(20.0 * r["net"] + 5.0 * r["heat"], 5000.0)
+        total += min(40.0 * r["net"] + 5.0 * r["heat"], 5000.0)
     return total
 
 
