@@ -89,40 +89,46 @@ MUSCLE_DENSITY = 1059.7
 
 @dataclass(frozen=True)
 class ReflexGains:
-    """Reflex gains and offsets (Geyer and Herr 2010, Table II, as starting values).
+    """Reflex gains and offsets, shared by all subjects.
 
-    Force feedback gains are per unit of the muscle's F_max; length feedback gains per l_opt
-    above the offset `*_loff` (in l_opt); the trunk's PD is on its pitch (rad, rad/s) from the
-    vertical; `stance_load` scales the trunk reflex by the leg's load (body weights).
+    The laws are Geyer and Herr's (2010); the defaults are the CMA-ES search's result from their
+    published values (`experiments/reflex_search/`, whose `GEYER_HERR` holds those). `pre_*` are
+    the pre-stimulations; force feedback gains are per unit of the muscle's F_max and length
+    feedback gains per l_opt above the offset `*_loff` (in l_opt); `knee_k` inhibits the vasti
+    below `knee_off_deg` of knee flexion while extending; `k_bw` inhibits the trailing leg's vasti
+    by the other leg's load (body weights) and `delta_s` shifts its hip flexors and gluteals in
+    double support; the trunk's balance (`trunk_kp` per rad, `trunk_kd` per rad/s about a lean
+    of `trunk_ref_deg`) drives the stance hip muscles in proportion to the leg's load; in swing,
+    `k_lean` adds the trunk's lean to the hip flexors' stimulation.
     """
 
-    pre_sol: float = 0.0144
-    pre_ta: float = 0.0943
-    pre_gas: float = 0.0126
-    pre_vas: float = 0.024
-    pre_ham: float = 0.0212
-    pre_glu: float = 0.0657
-    pre_hfl: float = 0.009
-    g_sol: float = 6.0003
-    g_sol_ta: float = 0.7263
-    g_ta: float = 0.6568
-    ta_loff: float = 0.1652
-    g_gas: float = 2.3936
-    g_vas: float = 3.2562
-    knee_k: float = 1.4838
-    knee_off_deg: float = -4.9534
-    k_bw: float = 1.1306
-    delta_s: float = 0.557
-    trunk_kp: float = 1.2588
-    trunk_kd: float = 0.3703
-    trunk_ref_deg: float = 4.6226
-    g_hfl: float = 0.1128
-    hfl_loff: float = 0.1811
-    g_ham_hfl: float = 15.2948
-    ham_loff: float = 2.1115
-    k_lean: float = 0.5283
-    g_ham: float = 0.4172
-    g_glu: float = 0.2052
+    pre_sol: float = 0.0192
+    pre_ta: float = 0.2632
+    pre_gas: float = 0.0023
+    pre_vas: float = 0.0165
+    pre_ham: float = 0.0544
+    pre_glu: float = 0.0139
+    pre_hfl: float = 0.0144
+    g_sol: float = 3.7002
+    g_sol_ta: float = 1.958
+    g_ta: float = 1.1651
+    ta_loff: float = 0.3973
+    g_gas: float = 0.3985
+    g_vas: float = 3.2237
+    knee_k: float = 4.5181
+    knee_off_deg: float = -14.2341
+    k_bw: float = 1.8478
+    delta_s: float = 3.4345
+    trunk_kp: float = 2.4864
+    trunk_kd: float = 0.3634
+    trunk_ref_deg: float = 0.0
+    g_hfl: float = 0.2967
+    hfl_loff: float = 0.5638
+    g_ham_hfl: float = 8.5739
+    ham_loff: float = 1.4924
+    k_lean: float = 1.0181
+    g_ham: float = 0.1793
+    g_glu: float = 1.9468
 
     def __post_init__(self) -> None:
         for f in fields(self):
