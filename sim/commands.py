@@ -93,7 +93,7 @@ def _summarize(result: Result) -> str:
     status = f"FELL at {result['fell_at_s']:.1f} s" if result["fell"] else "no fall"
     return "\n".join(
         [
-            f"subject {result['subject']}, exo {result['exo']}"
+            f"subject {result['subject']} ({result['person']} person), exo {result['exo']}"
             + (f" p={result['p']:.2f}" if result["p"] is not None else "")
             + f", {result['minutes']:g} min: {status}",
             f"  speed {fmt('speed_mps')} m/s, stride {fmt('stride_time_s')} s, "
