@@ -29,6 +29,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         help="scored walking time after a 20 s warm-up (default 1)",
     )
     parser.add_argument(
+        "--person",
+        choices=("tracking", "reflex"),
+        default="tracking",
+        help="the gait controller: tracking (default) or reflex (muscles with compliant "
+        "tendons under Geyer and Herr's reflexes; slower, experimental)",
+    )
+    parser.add_argument(
         "--assist-fraction",
         type=float,
         default=0.5,
@@ -60,6 +67,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         p=args.p,
         minutes=args.minutes,
         assist_fraction=args.assist_fraction,
+        person=args.person,
     )
     if args.rerun is None and not args.rerun_spawn:
         return walk(config, progress)
@@ -85,7 +93,7 @@ def _summarize(result: Result) -> str:
     status = f"FELL at {result['fell_at_s']:.1f} s" if result["fell"] else "no fall"
     return "\n".join(
         [
-            f"subject {result['subject']}, exo {result['exo']}"
+            f"subject {result['subject']} ({result['person']} person), exo {result['exo']}"
             + (f" p={result['p']:.2f}" if result["p"] is not None else "")
             + f", {result['minutes']:g} min: {status}",
             f"  speed {fmt('speed_mps')} m/s, stride {fmt('stride_time_s')} s, "
