@@ -195,7 +195,7 @@ class Muscles:
         return length, arms
 
     def settle(self, l_mtc: np.ndarray) -> None:
-        """Start with slack-free tendons carrying the pre-stimulated fibres' isometric force."""
+        """Start with every tendon just taut (at its slack length, carrying no force yet)."""
         self.l_ce = np.clip(l_mtc - self.l_slack, 0.5 * self.l_opt, 1.5 * self.l_opt)
 
     def step(
@@ -306,7 +306,6 @@ class ReflexPerson:
         target_speed_mps: float = 1.2,
     ) -> None:
         self.gains = gains or ReflexGains()
-        self.mass = mass_kg
         self.weight = mass_kg * GRAVITY
         self.target_speed = target_speed_mps
         self.nominal_stride = stride_time_s
@@ -354,6 +353,7 @@ class ReflexPerson:
         events: list[GaitEvent],
         exo_torque: tuple[float, float],
     ) -> None:
+        # `exo_torque` is not read: the device reaches this person through the physics only.
         g = self.gains
         muscles = self.muscles
         angles = qpos[3:9]
