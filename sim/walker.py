@@ -26,7 +26,7 @@ from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
 from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
-from sim.reflex import ReflexPerson
+from sim.reflex import ReflexGains, ReflexPerson
 from sim.subjects import Subject
 
 # Preferred stride time at 1.2 m/s for the nominal subject (Winter 1991: natural cadence about
@@ -84,7 +84,7 @@ class Walker:
         self,
         subject: Subject,
         config: WalkerConfig | None = None,
-        gains: TrackingGains | None = None,
+        gains: TrackingGains | ReflexGains | None = None,
         exo: ExoConfig | None = None,
         detector: DetectorConfig | None = None,
         metabolic: MetabolicConfig | None = None,
@@ -103,13 +103,18 @@ class Walker:
         body = subject.body
         stride = NOMINAL_STRIDE_S * math.sqrt(body.leg_length / NOMINAL_LEG_M)
         # `person` replaces the configured controller (any `Person`); `gains` tune the
-        # tracking one.
+        # configured one, and must be of its kind.
         self.person: Person
+        reflex = self.config.person == "reflex"
+        if gains is not None and isinstance(gains, ReflexGains) != reflex:
+            raise ConfigError(
+                f"gains are {type(gains).__name__} but the person is {self.config.person}"
+            )
         if person is not None:
             self.person = person
-        elif self.config.person == "reflex":
+        elif isinstance(gains, ReflexGains) or (gains is None and reflex):
             tick = self.config.ticks * float(self.model.opt.timestep)
-            self.person = ReflexPerson(body.mass_kg, body.height_m, stride, tick)
+            self.person = ReflexPerson(body.mass_kg, body.height_m, stride, tick, gains)
         else:
             self.person = TrackingPerson(
                 body.mass_kg,

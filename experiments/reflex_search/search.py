@@ -96,9 +96,9 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
     """One walk's figures over its second half (see the module docstring)."""
     s = subject(number)
     config = WalkerConfig(person="reflex")
-    tick = config.ticks * 0.002
-    person = ReflexPerson(s.body.mass_kg, s.body.height_m, 1.1, tick, gains)
-    w = Walker(s, config, person=person, exo=None if onset is None else ExoConfig())
+    w = Walker(s, config, gains=gains, exo=None if onset is None else ExoConfig())
+    person = w.person
+    assert isinstance(person, ReflexPerson)
     upright = True
     heat0 = t0 = None
     # The right ankle's largest dorsiflexion in each stance of the scored half, from 0.15 s after

@@ -102,6 +102,8 @@ def test_gains_and_walker_config_are_validated() -> None:
         WalkerConfig(person="reflex", substeps=4)
     assert WalkerConfig(person="reflex").ticks == 2
     assert WalkerConfig().ticks == 4
+    with pytest.raises(ConfigError, match="gains are ReflexGains but the person is tracking"):
+        Walker(subject(0), gains=ReflexGains())
 
 
 @pytest.fixture(scope="module")
