@@ -102,8 +102,10 @@ class MetabolicModel:
         cost = 0.0
         raw = 0.0
         if fibres is not None:
-            positive = float(np.maximum(fibres, 0.0).sum())
-            cost = (positive * inv_pos + (positive - float(fibres.sum())) * inv_neg) * dt
+            # A loop over floats: at the reflex person's 4 ms ticks numpy's call overhead on 14
+            # values cost a fifth of the physics' time.
+            for power in fibres.tolist():
+                cost += (power * inv_pos if power > 0.0 else -power * inv_neg) * dt
         for j in range(6):
             work = torques[j] * velocities[j] * dt
             raw += work * inv_pos if work > 0 else -work * inv_neg

@@ -34,13 +34,12 @@ of working muscle; the gain search uses it as an effort measure, without which c
 """
 
 import math
-from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import astuple, dataclass, fields
 
+import numba
 import numpy as np
 
 from bilo.validation import check_range
-from sim.body import SIDES
 from sim.forceplate import GaitEvent
 
 DEG = math.pi / 180.0
@@ -139,7 +138,12 @@ class ReflexGains:
 
 
 class Muscles:
-    """The 14 muscle-tendon units of both legs, state and maths vectorized over units."""
+    """The 14 muscle-tendon units of both legs: constants and state as arrays over units.
+
+    The maths runs in compiled kernels (numba) because at 4 ms ticks the walker spends most of
+    its time here: numpy on 14-element arrays is all call overhead (about 0.2 ms per tick, a
+    quarter of the physics' speed); compiled, about 5 us.
+    """
 
     def __init__(self, mass_kg: float, height_m: float) -> None:
         size = height_m / REFERENCE_HEIGHT_M
@@ -153,25 +157,28 @@ class Muscles:
         self.f_max = np.tile(units[:, 0] * mass_kg / REFERENCE_MASS_KG, 2)
         self.l_opt = np.tile(units[:, 2] * size / rho, 2)
         self.l_slack = np.tile(units[:, 3] * size / rho, 2)
+        self.rest_length = self.l_opt + self.l_slack
         # v_max in m/s, negative (shortening).
         self.v_max = -np.tile(units[:, 1], 2) * self.l_opt
         fibre = np.tile(units[:, 2] * size, 2)
         self.mass = self.f_max / SPECIFIC_TENSION_PA * fibre * MUSCLE_DENSITY
-        # Per unit and joint: direction, r0, theta_max (nan: constant arm), theta_ref.
-        self._terms: list[tuple[int, int, float, float, float, float]] = []
+        # Per unit and joint (rows): unit, joint, direction, r0, theta_max (nan: constant arm),
+        # theta_ref.
+        terms = []
         for leg in range(2):
             for i, name in enumerate(MUSCLES):
                 for joint, direction, r0, t_max, t_ref, _ in PATHS[name]:
-                    self._terms.append(
+                    terms.append(
                         (
                             leg * n + i,
                             3 * leg + joint,
-                            float(direction),
+                            direction,
                             r0 * size,
                             math.nan if t_max is None else t_max * DEG,
                             t_ref * DEG,
                         )
                     )
+        self.terms = np.array(terms, dtype=float)
         self.l_ce = self.l_opt.copy()
         self.activation = np.full(2 * n, MIN_STIM)
         self.force = np.zeros(2 * n)
@@ -179,24 +186,14 @@ class Muscles:
 
     def lengths_and_arms(self, angles: list[float]) -> tuple[np.ndarray, np.ndarray]:
         """Unit lengths (m) and signed moment arms (units x 6 joints, m) at joint `angles`."""
-        length = self.l_opt + self.l_slack
-        arms = np.zeros((len(length), 6))
-        for unit, joint, direction, r0, t_max, t_ref in self._terms:
-            theta = angles[joint]
-            if t_max != t_max:
-                arm = r0
-                change = r0 * (theta - t_ref)
-            else:
-                arm = r0 * math.cos(theta - t_max)
-                change = r0 * (math.sin(theta - t_max) - math.sin(t_ref - t_max))
-            # Moving the joint the way the muscle pulls shortens it.
-            length[unit] -= direction * change
-            arms[unit, joint] = direction * arm
+        length = np.empty(len(self.l_opt))
+        arms = np.empty((len(length), 6))
+        _geometry(np.asarray(angles, dtype=float), self.terms, self.rest_length, length, arms)
         return length, arms
 
     def settle(self, l_mtc: np.ndarray) -> None:
         """Start with every tendon just taut (at its slack length, carrying no force yet)."""
-        self.l_ce = np.clip(l_mtc - self.l_slack, 0.5 * self.l_opt, 1.5 * self.l_opt)
+        _settle(l_mtc, self.l_opt, self.l_slack, self.l_ce)
 
     def step(
         self,
@@ -212,35 +209,20 @@ class Muscles:
         monotone function. An explicit step overshoots when a slack tendon lets the fibre
         shorten at v_max, and the stiff tendon then rings with large spurious fibre work.
         """
-        stim = np.clip(stimulation, MIN_STIM, 1.0)
-        self.activation += (stim - self.activation) * (1.0 - math.exp(-dt / TAU_ACT_S))
-        l_opt, l_slack, f_max, v_max = self.l_opt, self.l_slack, self.f_max, self.v_max
-        old = self.l_ce
-        f_l = np.exp(C_FL * np.abs((old - l_opt) / (W_FL * l_opt)) ** 3)
-        iso = self.activation * f_max * f_l
-        # The root lies between the lengths reached at v_max shortening and at |v_max|
-        # lengthening; the residual falls with the length, so each iterate narrows the bracket
-        # and a Newton step that leaves it is replaced by bisection. From the isometric guess,
-        # four iterations agree with a converged solution to within 0.5% of F_max under
-        # walking-like stimulations (tests/simulation/test_reflex.py).
-        low, high = old + v_max * dt, old - v_max * dt
-        length = old.copy()
-        scale = f_max / (EPS_REF * EPS_REF * l_slack * l_slack)
-        for _ in range(iterations):
-            stretch = np.maximum(l_mtc - length - l_slack, 0.0)
-            v = (length - old) / dt
-            f_v, slope = _force_velocity(v, v_max)
-            residual = scale * stretch * stretch - iso * f_v
-            above = residual > 0.0
-            low = np.where(above, length, low)
-            high = np.where(above, high, length)
-            newton = length + residual / (2.0 * scale * stretch + iso * slope / dt)
-            inside = (newton >= low) & (newton <= high)
-            length = np.where(inside, newton, 0.5 * (low + high))
-        self.l_ce = np.clip(length, 0.4 * l_opt, 1.6 * l_opt)
-        self.v_ce = (self.l_ce - old) / dt
-        stretch = np.maximum(l_mtc - self.l_ce - l_slack, 0.0)
-        self.force = scale * stretch * stretch
+        _step_units(
+            dt,
+            np.asarray(stimulation, dtype=float),
+            l_mtc,
+            iterations,
+            self.l_opt,
+            self.l_slack,
+            self.f_max,
+            self.v_max,
+            self.activation,
+            self.l_ce,
+            self.v_ce,
+            self.force,
+        )
         return self.force
 
     def contractile_power(self) -> np.ndarray:
@@ -251,41 +233,93 @@ class Muscles:
         """Activation and maintenance heat of all units, W (see the module docstring)."""
         return float(MAINTENANCE_W_PER_KG * (self.activation * self.mass).sum())
 
-    def tendon_stiffness(self, l_mtc: np.ndarray) -> np.ndarray:
-        """dF_se / dl_mtc at fixed fibre length, N/m."""
-        strain = np.maximum((l_mtc - self.l_ce - self.l_slack) / self.l_slack, 0.0)
-        return 2.0 * self.f_max * strain / (EPS_REF**2 * self.l_slack)
 
-
-def _force_velocity(v: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@numba.njit(cache=True)
+def _force_velocity(v: float, v_max: float) -> tuple[float, float]:
     """Hill's f_v and its slope d f_v / d v (module docstring; v_max < 0, v < 0 shortening)."""
-    short_den = v_max + K_FV * np.minimum(v, 0.0)
-    long_den = 7.56 * K_FV * np.maximum(v, 0.0) - v_max
-    shortening = v < 0.0
-    f_v = np.where(
-        shortening,
-        (v_max - v) / short_den,
-        N_FV + (N_FV - 1.0) * (v_max + v) / long_den,
+    if v < 0.0:
+        den = v_max + K_FV * v
+        return (v_max - v) / den, -v_max * (1.0 + K_FV) / (den * den)
+    den = 7.56 * K_FV * v - v_max
+    return (
+        N_FV + (N_FV - 1.0) * (v_max + v) / den,
+        -(N_FV - 1.0) * v_max * (1.0 + 7.56 * K_FV) / (den * den),
     )
-    slope = np.where(
-        shortening,
-        -v_max * (1.0 + K_FV) / (short_den * short_den),
-        -(N_FV - 1.0) * v_max * (1.0 + 7.56 * K_FV) / (long_den * long_den),
-    )
-    return f_v, slope
 
 
-class _Delay:
-    """A fixed delay of whole control ticks for a vector signal."""
+@numba.njit(cache=True)
+def _geometry(
+    angles: np.ndarray, terms: np.ndarray, rest: np.ndarray, length: np.ndarray, arms: np.ndarray
+) -> None:
+    """Fill each unit's length and signed moment arms at joint `angles` (`Muscles.terms`)."""
+    length[:] = rest
+    arms[:] = 0.0
+    for k in range(terms.shape[0]):
+        unit, joint = int(terms[k, 0]), int(terms[k, 1])
+        direction, r0, t_max, t_ref = terms[k, 2], terms[k, 3], terms[k, 4], terms[k, 5]
+        theta = angles[joint]
+        if math.isnan(t_max):
+            arm = r0
+            change = r0 * (theta - t_ref)
+        else:
+            arm = r0 * math.cos(theta - t_max)
+            change = r0 * (math.sin(theta - t_max) - math.sin(t_ref - t_max))
+        # Moving the joint the way the muscle pulls shortens it.
+        length[unit] -= direction * change
+        arms[unit, joint] = direction * arm
 
-    def __init__(self, ticks: int, size: int) -> None:
-        self._buffer: deque[np.ndarray] = deque(
-            [np.zeros(size) for _ in range(max(ticks, 0) + 1)], maxlen=max(ticks, 0) + 1
-        )
 
-    def push(self, value: np.ndarray) -> np.ndarray:
-        self._buffer.append(value.copy())
-        return self._buffer[0]
+@numba.njit(cache=True)
+def _settle(l_mtc: np.ndarray, l_opt: np.ndarray, l_slack: np.ndarray, l_ce: np.ndarray) -> None:
+    for i in range(len(l_ce)):
+        l_ce[i] = min(max(l_mtc[i] - l_slack[i], 0.5 * l_opt[i]), 1.5 * l_opt[i])
+
+
+@numba.njit(cache=True)
+def _step_units(
+    dt: float,
+    stimulation: np.ndarray,
+    l_mtc: np.ndarray,
+    iterations: int,
+    l_opt: np.ndarray,
+    l_slack: np.ndarray,
+    f_max: np.ndarray,
+    v_max: np.ndarray,
+    activation: np.ndarray,
+    l_ce: np.ndarray,
+    v_ce: np.ndarray,
+    force: np.ndarray,
+) -> None:
+    """`Muscles.step` on the state arrays, in place."""
+    follow = 1.0 - math.exp(-dt / TAU_ACT_S)
+    for i in range(len(l_ce)):
+        activation[i] += (min(max(stimulation[i], MIN_STIM), 1.0) - activation[i]) * follow
+        old = l_ce[i]
+        f_l = math.exp(C_FL * abs((old - l_opt[i]) / (W_FL * l_opt[i])) ** 3)
+        iso = activation[i] * f_max[i] * f_l
+        # The root lies between the lengths reached at v_max shortening and at |v_max|
+        # lengthening; the residual falls with the length, so each iterate narrows the bracket
+        # and a Newton step that leaves it is replaced by bisection. From the isometric guess,
+        # four iterations agree with a converged solution to within 0.5% of F_max under
+        # walking-like stimulations (tests/simulation/test_reflex.py).
+        low, high = old + v_max[i] * dt, old - v_max[i] * dt
+        length = old
+        scale = f_max[i] / (EPS_REF * EPS_REF * l_slack[i] * l_slack[i])
+        for _ in range(iterations):
+            stretch = max(l_mtc[i] - length - l_slack[i], 0.0)
+            f_v, slope = _force_velocity((length - old) / dt, v_max[i])
+            residual = scale * stretch * stretch - iso * f_v
+            if residual > 0.0:
+                low = length
+            else:
+                high = length
+            newton = length + residual / (2.0 * scale * stretch + iso * slope / dt)
+            length = newton if low <= newton <= high else 0.5 * (low + high)
+        length = min(max(length, 0.4 * l_opt[i]), 1.6 * l_opt[i])
+        v_ce[i] = (length - old) / dt
+        l_ce[i] = length
+        stretch = max(l_mtc[i] - length - l_slack[i], 0.0)
+        force[i] = scale * stretch * stretch
 
 
 class ReflexPerson:
@@ -293,7 +327,8 @@ class ReflexPerson:
 
     Implements `sim.person.Person`. Each control tick the muscles advance by the tick, their
     tendon forces become joint torques, and within the tick the torque follows the joints through
-    the tendons' stiffness (an affine law evaluated inside every physics step).
+    the tendons' stiffness (an affine law evaluated inside every physics step). The tick's maths
+    is one compiled kernel, `_reflex_tick`; the gait events' bookkeeping stays here.
     """
 
     def __init__(
@@ -306,12 +341,25 @@ class ReflexPerson:
         target_speed_mps: float = 1.2,
     ) -> None:
         self.gains = gains or ReflexGains()
+        self._gains = np.array([astuple(self.gains)], dtype=GAINS_DTYPE)
         self.weight = mass_kg * GRAVITY
         self.target_speed = target_speed_mps
         self.nominal_stride = stride_time_s
         self.tick = tick_s
         self.muscles = Muscles(mass_kg, height_m)
-        self._ticks = {k: round(v / tick_s) for k, v in DELAY_S.items()}
+        n = 2 * len(MUSCLES)
+        # Delays in whole ticks, in the order the kernel reads them: ankle, knee, hip.
+        self._delays = np.array(
+            [round(DELAY_S[k] / tick_s) for k in ("ankle", "knee", "hip")], dtype=np.int64
+        )
+        # Normalized fibre forces and lengths of the last ticks, a ring buffer the delays read.
+        self._history = np.zeros((2, int(self._delays.max()) + 1, n))
+        self._head = np.zeros(1, dtype=np.int64)
+        self._length = np.empty(n)
+        self._arms = np.empty((n, 6))
+        self._stim = np.empty(n)
+        self._ctrl_kp = np.zeros((2, 6))
+        self._kd = [0.0] * 6
         self.reset(0.0)
 
     @property
@@ -319,24 +367,22 @@ class ReflexPerson:
         return self.gains.trunk_ref_deg * DEG
 
     def reset(self, time: float) -> None:
-        n = 2 * len(MUSCLES)
         self.stance = {"r": True, "l": True}
         self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
         self.stride_time = self.nominal_stride
-        self._force_delay = {k: _Delay(t, n) for k, t in self._ticks.items()}
-        self._length_delay = {k: _Delay(t, n) for k, t in self._ticks.items()}
+        self._history[:] = 0.0
+        self._head[0] = 0
         self._started = False
         self.heat_j = 0.0
-        self._ctrl = [0.0] * 6
-        self._kp = [0.0] * 6
-        self._kd = [0.0] * 6
+        self._ctrl_kp[:] = 0.0
         self.muscles.activation[:] = MIN_STIM
         self.muscles.force[:] = 0.0
         self.muscles.v_ce[:] = 0.0
 
     @property
     def commands(self) -> tuple[list[float], list[float], list[float]]:
-        return self._ctrl, self._kp, self._kd
+        ctrl, kp = self._ctrl_kp.tolist()
+        return ctrl, kp, self._kd
 
     def fibre_power(self) -> np.ndarray:
         return self.muscles.contractile_power()
@@ -354,13 +400,6 @@ class ReflexPerson:
         exo_torque: tuple[float, float],
     ) -> None:
         # `exo_torque` is not read: the device reaches this person through the physics only.
-        g = self.gains
-        muscles = self.muscles
-        angles = qpos[3:9]
-        l_mtc, arms = muscles.lengths_and_arms(angles)
-        if not self._started:
-            muscles.settle(l_mtc)
-            self._started = True
         for event in events:
             if event.kind == "heel_strike":
                 stride = event.time - self.last_hs[event.side]
@@ -370,66 +409,171 @@ class ReflexPerson:
                 self.stance[event.side] = True
             else:
                 self.stance[event.side] = False
-        f_norm = muscles.force / muscles.f_max
-        l_norm = muscles.l_ce / muscles.l_opt
-        f_ankle = self._force_delay["ankle"].push(f_norm)
-        f_knee = self._force_delay["knee"].push(f_norm)
-        f_hip = self._force_delay["hip"].push(f_norm)
-        l_ankle = self._length_delay["ankle"].push(l_norm)
-        l_hip = self._length_delay["hip"].push(l_norm)
-        pitch, pitch_d = qpos[2], qvel[2]
-        lean = pitch - g.trunk_ref_deg * DEG
-        stim = np.empty(2 * len(MUSCLES))
         both = self.stance["r"] and self.stance["l"]
-        for leg, side in enumerate(SIDES):
-            o = 7 * leg
-            other = SIDES[1 - leg]
-            knee = angles[3 * leg + 1]
-            knee_d = qvel[3 + 3 * leg + 1]
-            # In double support the leg that landed first is the trailing one.
-            trailing = both and self.last_hs[side] < self.last_hs[other]
-            s = stim[o : o + 7]
-            if self.stance[side]:
-                load = grf[leg] / self.weight
-                s[SOL] = g.pre_sol + g.g_sol * f_ankle[o + SOL]
-                s[TA] = (
-                    g.pre_ta
-                    + g.g_ta * max(l_ankle[o + TA] - g.ta_loff, 0.0)
-                    - g.g_sol_ta * f_ankle[o + SOL]
-                )
-                s[GAS] = g.pre_gas + g.g_gas * f_ankle[o + GAS]
-                s[VAS] = g.pre_vas + g.g_vas * f_knee[o + VAS]
-                # Knee near full extension and extending: the vasti are inhibited.
-                if knee < g.knee_off_deg * DEG and knee_d < 0.0:
-                    s[VAS] -= g.knee_k * (g.knee_off_deg * DEG - knee)
-                if trailing:
-                    s[VAS] -= g.k_bw * grf[1 - leg] / self.weight
-                balance = g.trunk_kp * lean + g.trunk_kd * pitch_d
-                s[HAM] = g.pre_ham + max(balance, 0.0) * load
-                s[GLU] = g.pre_glu + max(balance, 0.0) * load
-                s[HFL] = g.pre_hfl + max(-balance, 0.0) * load
-                if trailing:
-                    s[HFL] += g.delta_s
-                    s[GLU] -= g.delta_s
-            else:
-                s[SOL] = g.pre_sol
-                s[GAS] = g.pre_gas
-                s[VAS] = g.pre_vas
-                s[TA] = g.pre_ta + g.g_ta * max(l_ankle[o + TA] - g.ta_loff, 0.0)
-                s[HFL] = (
-                    g.pre_hfl
-                    + g.k_lean * lean
-                    + g.g_hfl * max(l_hip[o + HFL] - g.hfl_loff, 0.0)
-                    - g.g_ham_hfl * max(l_hip[o + HAM] - g.ham_loff, 0.0)
-                )
-                s[HAM] = g.pre_ham + g.g_ham * f_hip[o + HAM]
-                s[GLU] = g.pre_glu + g.g_glu * f_hip[o + HAM]
-        forces = muscles.step(self.tick, stim, l_mtc)
-        self.heat_j += muscles.maintenance_heat() * self.tick
-        torque = forces @ arms
-        # Within the tick the tendons stretch with the joints: d(tau)/d(theta) = -sum k r^2.
-        stiffness = -(muscles.tendon_stiffness(l_mtc)[:, None] * arms * arms).sum(axis=0)
-        ctrl, kp = self._ctrl, self._kp
+        # In double support the leg that landed first is the trailing one.
+        right_first, left_first = (
+            self.last_hs["r"] < self.last_hs["l"],
+            self.last_hs["l"] < self.last_hs["r"],
+        )
+        m = self.muscles
+        heat = _reflex_tick(
+            self._gains,
+            np.asarray(qpos),
+            np.asarray(qvel),
+            grf[0],
+            grf[1],
+            self.weight,
+            self.stance["r"],
+            self.stance["l"],
+            both and right_first,
+            both and left_first,
+            not self._started,
+            self.tick,
+            self._delays,
+            self._history,
+            self._head,
+            m.terms,
+            m.rest_length,
+            m.l_opt,
+            m.l_slack,
+            m.f_max,
+            m.v_max,
+            m.mass,
+            m.activation,
+            m.l_ce,
+            m.v_ce,
+            m.force,
+            self._length,
+            self._arms,
+            self._stim,
+            self._ctrl_kp,
+        )
+        self._started = True
+        self.heat_j += heat * self.tick
+
+
+GAINS_DTYPE = np.dtype([(f.name, np.float64) for f in fields(ReflexGains)])
+
+
+@numba.njit(cache=True)
+def _reflex_tick(
+    gains: np.ndarray,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    grf_r: float,
+    grf_l: float,
+    weight: float,
+    stance_r: bool,
+    stance_l: bool,
+    trailing_r: bool,
+    trailing_l: bool,
+    settle: bool,
+    dt: float,
+    delays: np.ndarray,
+    history: np.ndarray,
+    head: np.ndarray,
+    terms: np.ndarray,
+    rest: np.ndarray,
+    l_opt: np.ndarray,
+    l_slack: np.ndarray,
+    f_max: np.ndarray,
+    v_max: np.ndarray,
+    mass: np.ndarray,
+    activation: np.ndarray,
+    l_ce: np.ndarray,
+    v_ce: np.ndarray,
+    force: np.ndarray,
+    length: np.ndarray,
+    arms: np.ndarray,
+    stim: np.ndarray,
+    ctrl_kp: np.ndarray,
+) -> float:
+    """One control tick of `ReflexPerson`: reflexes, muscles, torques; the heat rate, W.
+
+    Writes the joints' affine torque law into `ctrl_kp` (rows: torque at zero angle, and
+    d(torque)/d(angle) = -sum k r^2 from the tendons' stiffness k at fixed fibre lengths).
+    """
+    g = gains[0]
+    angles = qpos[3:9]
+    _geometry(angles, terms, rest, length, arms)
+    if settle:
+        _settle(length, l_opt, l_slack, l_ce)
+    size = history.shape[1]
+    now = (head[0] + 1) % size
+    head[0] = now
+    history[0, now] = force / f_max
+    history[1, now] = l_ce / l_opt
+    f_ankle = history[0, (now - delays[0]) % size]
+    f_knee = history[0, (now - delays[1]) % size]
+    f_hip = history[0, (now - delays[2]) % size]
+    l_ankle = history[1, (now - delays[0]) % size]
+    l_hip = history[1, (now - delays[2]) % size]
+    lean = qpos[2] - g.trunk_ref_deg * DEG
+    pitch_d = qvel[2]
+    for leg in range(2):
+        o = 7 * leg
+        knee = angles[3 * leg + 1]
+        knee_d = qvel[3 + 3 * leg + 1]
+        stance = stance_r if leg == 0 else stance_l
+        trailing = trailing_r if leg == 0 else trailing_l
+        ta_stretch = max(l_ankle[o + TA] - g.ta_loff, 0.0)
+        if stance:
+            load = (grf_r if leg == 0 else grf_l) / weight
+            other_load = (grf_l if leg == 0 else grf_r) / weight
+            stim[o + SOL] = g.pre_sol + g.g_sol * f_ankle[o + SOL]
+            stim[o + TA] = g.pre_ta + g.g_ta * ta_stretch - g.g_sol_ta * f_ankle[o + SOL]
+            stim[o + GAS] = g.pre_gas + g.g_gas * f_ankle[o + GAS]
+            vas = g.pre_vas + g.g_vas * f_knee[o + VAS]
+            # Knee near full extension and extending: the vasti are inhibited.
+            if knee < g.knee_off_deg * DEG and knee_d < 0.0:
+                vas -= g.knee_k * (g.knee_off_deg * DEG - knee)
+            if trailing:
+                vas -= g.k_bw * other_load
+            stim[o + VAS] = vas
+            balance = g.trunk_kp * lean + g.trunk_kd * pitch_d
+            stim[o + HAM] = g.pre_ham + max(balance, 0.0) * load
+            stim[o + GLU] = g.pre_glu + max(balance, 0.0) * load
+            stim[o + HFL] = g.pre_hfl + max(-balance, 0.0) * load
+            if trailing:
+                stim[o + HFL] += g.delta_s
+                stim[o + GLU] -= g.delta_s
+        else:
+            stim[o + SOL] = g.pre_sol
+            stim[o + GAS] = g.pre_gas
+            stim[o + VAS] = g.pre_vas
+            stim[o + TA] = g.pre_ta + g.g_ta * ta_stretch
+            stim[o + HFL] = (
+                g.pre_hfl
+                + g.k_lean * lean
+                + g.g_hfl * max(l_hip[o + HFL] - g.hfl_loff, 0.0)
+                - g.g_ham_hfl * max(l_hip[o + HAM] - g.ham_loff, 0.0)
+            )
+            stim[o + HAM] = g.pre_ham + g.g_ham * f_hip[o + HAM]
+            stim[o + GLU] = g.pre_glu + g.g_glu * f_hip[o + HAM]
+    _step_units(
+        dt,
+        stim,
+        length,
+        NEWTON_ITERATIONS,
+        l_opt,
+        l_slack,
+        f_max,
+        v_max,
+        activation,
+        l_ce,
+        v_ce,
+        force,
+    )
+    ctrl_kp[:] = 0.0
+    heat = 0.0
+    for u in range(len(force)):
+        heat += activation[u] * mass[u]
+        strain = max((length[u] - l_ce[u] - l_slack[u]) / l_slack[u], 0.0)
+        k = 2.0 * f_max[u] * strain / (EPS_REF * EPS_REF * l_slack[u])
         for j in range(6):
-            kp[j] = float(stiffness[j])
-            ctrl[j] = float(torque[j]) - kp[j] * angles[j]
+            r = arms[u, j]
+            ctrl_kp[0, j] += force[u] * r
+            ctrl_kp[1, j] -= k * r * r
+    for j in range(6):
+        ctrl_kp[0, j] -= ctrl_kp[1, j] * angles[j]
+    return MAINTENANCE_W_PER_KG * heat

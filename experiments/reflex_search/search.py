@@ -14,8 +14,9 @@ the walk on. The cost:
   squared), squared distances outside narrowed ranges of toe off, peak ankle moment, stride time
   and peak ankle power, and of the stance's peak dorsiflexion (people: about 10 degrees, Winter
   1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull), each 1000 per
-  range width squared (100 for toe off); 40 x the net metabolic power (the fibres' work, W/kg)
-  and 5 x the muscles' maintenance heat (W/kg, an effort measure);
+  range width squared (100 for toe off); `--metabolic-weight` (40 by default) x the net
+  metabolic power (the fibres' work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an
+  effort measure);
 * an assisted walk that does not fall costs nothing more.
 
     python experiments/reflex_search/search.py --start experiments/reflex_search/stage1.json \\
@@ -157,8 +158,8 @@ RANGES = (
 )
 
 
-def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float]) -> float:
-    x, start, walks, seconds = job
+def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float, float]) -> float:
+    x, start, walks, seconds, metabolic_weight = job
     gains = decode(np.asarray(x), start)
     total = 0.0
     for k, (number, onset) in enumerate(walks):
@@ -174,7 +175,7 @@ def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float]) -> float:
             v = r[key]
             out = 1.0 if v != v else max(lo - v, 0.0, v - hi) / (hi - lo)
             total += weight * out**2
-        total += min(40.0 * r["net"] + 5.0 * r["heat"], 5000.0)
+        total += min(metabolic_weight * r["net"] + 5.0 * r["heat"], 5000.0)
     return total
 
 
@@ -190,6 +191,7 @@ def main() -> None:
         default=["0", "7", "0:0.25", "6:0.5"],
         help="subject, or subject:onset for a powered walk wearing the exoskeleton",
     )
+    ap.add_argument("--metabolic-weight", type=float, default=40.0, help="cost per W/kg net")
     ap.add_argument("--start", type=Path, help="JSON of ReflexGains to start from")
     ap.add_argument("--out", type=Path, default=Path("experiments/reflex_search/best.json"))
     ap.add_argument("--workers", type=int, default=2)
@@ -204,7 +206,7 @@ def main() -> None:
     with a.out.with_suffix(".log").open("w") as log, multiprocessing.Pool(a.workers) as pool:
         while not es.stop():
             xs = es.ask()
-            fs = pool.map(cost, [(x, start, walks, a.seconds) for x in xs])
+            fs = pool.map(cost, [(x, start, walks, a.seconds, a.metabolic_weight) for x in xs])
             es.tell(xs, fs)
             i = int(np.argmin(fs))
             if fs[i] < best:

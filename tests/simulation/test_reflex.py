@@ -17,9 +17,8 @@ ANGLES = [0.2, 0.3, 0.05, -0.1, 0.1, -0.05]
 
 
 def test_force_velocity_is_hill_and_its_slope_is_its_derivative() -> None:
-    v_max = np.full(5, -1.0)
-    v = np.array([-1.0, -0.5, 0.0, 0.5, 50.0])
-    f_v, slope = _force_velocity(v, v_max)
+    v = [-1.0, -0.5, 0.0, 0.5, 50.0]
+    f_v, slope = np.array([_force_velocity(x, -1.0) for x in v]).T
     # Shortening at v_max gives no force; isometric gives the isometric force; lengthening
     # approaches N = 1.5 (module docstring).
     assert f_v[0] == pytest.approx(0.0, abs=1e-12)
@@ -27,7 +26,7 @@ def test_force_velocity_is_hill_and_its_slope_is_its_derivative() -> None:
     assert f_v[2] == pytest.approx(1.0)
     assert 1.4 < f_v[3] < 1.5 < f_v[4] + 0.02
     h = 1e-7
-    numeric = (_force_velocity(v + h, v_max)[0] - f_v) / h
+    numeric = (np.array([_force_velocity(x + h, -1.0)[0] for x in v]) - f_v) / h
     np.testing.assert_allclose(slope[:4], numeric[:4], rtol=1e-4)
     assert np.all(slope > 0)
 
