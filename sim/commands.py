@@ -54,8 +54,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=62.5,
         help="with --rerun: how often the forces, the device and the metabolics are recorded, "
-        "10-1000 Hz, at most every 8 ms control tick (default 62.5 Hz, every second tick; "
-        "125: every tick)",
+        "10-1000 Hz, at most every control tick (default 62.5 Hz; the tracking person ticks "
+        "every 8 ms, the reflex person every 4 ms)",
     )
 
 

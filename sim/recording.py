@@ -17,12 +17,13 @@ walker that made them line up):
     ``leg/<leg>/ankle_power_w``   the person's ankle power
     ``metabolics/instantaneous_w_per_kg``  the metabolic model's gross power
 
-Scalars are sampled at ``scalar_hz`` (62.5 Hz by default: every second 8 ms control tick; 125 Hz
-is every tick), body poses at ``body_hz`` (60 Hz by default, at the scalar samples when they are
-as frequent), which is what a viewer needs and a fraction of the physics rate. Between samples
-the walker steps in one call (each interruption of the physics costs, more than the sample
-itself), samples go into flat buffers, and they are sent in batches with `send_columns` (the
-overhead measured is in the README's "Rerun recordings").
+Scalars are sampled at ``scalar_hz`` (62.5 Hz by default: every second 8 ms control tick of the
+tracking person; 125 Hz is its every tick, the reflex person ticks every 4 ms), body poses at
+``body_hz`` (60 Hz by default, at the scalar samples when they are as frequent), which is what a
+viewer needs and a fraction of the physics rate. Between samples the walker steps in one call
+(each interruption of the physics costs, more than the sample itself), samples go into flat
+buffers, and they are sent in batches with `send_columns` (the overhead measured is in the
+README's "Rerun recordings").
 """
 
 import math

@@ -183,6 +183,8 @@ class Muscles:
         self.activation = np.full(2 * n, MIN_STIM)
         self.force = np.zeros(2 * n)
         self.v_ce = np.zeros(2 * n)
+        # Each fibre's mechanical power over the last step, W (positive shortening under load).
+        self.power = np.zeros(2 * n)
 
     def lengths_and_arms(self, angles: list[float]) -> tuple[np.ndarray, np.ndarray]:
         """Unit lengths (m) and signed moment arms (units x 6 joints, m) at joint `angles`."""
@@ -222,16 +224,9 @@ class Muscles:
             self.l_ce,
             self.v_ce,
             self.force,
+            self.power,
         )
         return self.force
-
-    def contractile_power(self) -> np.ndarray:
-        """Each fibre's mechanical power, W (positive when shortening under load)."""
-        return -self.force * self.v_ce
-
-    def maintenance_heat(self) -> float:
-        """Activation and maintenance heat of all units, W (see the module docstring)."""
-        return float(MAINTENANCE_W_PER_KG * (self.activation * self.mass).sum())
 
 
 @numba.njit(cache=True)
@@ -289,6 +284,7 @@ def _step_units(
     l_ce: np.ndarray,
     v_ce: np.ndarray,
     force: np.ndarray,
+    power: np.ndarray,
 ) -> None:
     """`Muscles.step` on the state arrays, in place."""
     follow = 1.0 - math.exp(-dt / TAU_ACT_S)
@@ -320,6 +316,7 @@ def _step_units(
         l_ce[i] = length
         stretch = max(l_mtc[i] - length - l_slack[i], 0.0)
         force[i] = scale * stretch * stretch
+        power[i] = -force[i] * v_ce[i]
 
 
 class ReflexPerson:
@@ -378,6 +375,7 @@ class ReflexPerson:
         self.muscles.activation[:] = MIN_STIM
         self.muscles.force[:] = 0.0
         self.muscles.v_ce[:] = 0.0
+        self.muscles.power[:] = 0.0
 
     @property
     def commands(self) -> tuple[list[float], list[float], list[float]]:
@@ -385,7 +383,7 @@ class ReflexPerson:
         return ctrl, kp, self._kd
 
     def fibre_power(self) -> np.ndarray:
-        return self.muscles.contractile_power()
+        return self.muscles.power
 
     def phase(self, side: str, time: float) -> float:
         return min((time - self.last_hs[side]) / self.stride_time, 0.999)
@@ -443,6 +441,7 @@ class ReflexPerson:
             m.l_ce,
             m.v_ce,
             m.force,
+            m.power,
             self._length,
             self._arms,
             self._stim,
@@ -483,6 +482,7 @@ def _reflex_tick(
     l_ce: np.ndarray,
     v_ce: np.ndarray,
     force: np.ndarray,
+    power: np.ndarray,
     length: np.ndarray,
     arms: np.ndarray,
     stim: np.ndarray,
@@ -563,6 +563,7 @@ def _reflex_tick(
         l_ce,
         v_ce,
         force,
+        power,
     )
     ctrl_kp[:] = 0.0
     heat = 0.0

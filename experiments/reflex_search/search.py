@@ -12,11 +12,13 @@ the walk on. The cost:
   walked and count as falls at the start;
 * an unassisted walk that does not fall: squared distance from 1.2 m/s (100 per 0.05 m/s
   squared), squared distances outside narrowed ranges of toe off, peak ankle moment, stride time
-  and peak ankle power, and of the stance's peak dorsiflexion (people: about 10 degrees, Winter
-  1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull), each 1000 per
-  range width squared (100 for toe off); `--metabolic-weight` (40 by default) x the net
-  metabolic power (the fibres' work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an
-  effort measure);
+  and peak ankle power, of the stance's peak dorsiflexion (people: about 10 degrees, Winter
+  1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull) and of the swing's
+  (people: about 0-5 degrees; a swing ankle far more dorsiflexed leaves no room for the device's
+  strap to be taut in late stance yet slack in swing), each 1000 per range width squared (100
+  for toe off, `--dorsiflexion-weight` and `--swing-dorsiflexion-weight` for the dorsiflexions);
+  `--metabolic-weight` (40 by default) x the net metabolic power (the fibres' work, W/kg) and
+  5 x the muscles' maintenance heat (W/kg, an effort measure);
 * an assisted walk that does not fall costs nothing more.
 
     python experiments/reflex_search/search.py --start experiments/reflex_search/stage1.json \\
@@ -103,8 +105,9 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
     upright = True
     heat0 = t0 = None
     # The right ankle's largest dorsiflexion in each stance of the scored half, from 0.15 s after
-    # heel strike (the landing's dorsiflexed foot is not midstance), deg.
+    # heel strike (the landing's dorsiflexed foot is not midstance), and in each swing, deg.
     peaks: list[float] = []
+    swing_peaks: list[float] = []
     was_stance = False
     landed = 0.0
     while w.time < seconds and not w.fell:
@@ -117,6 +120,10 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
                 landed = w.time
             elif stance and peaks and w.time - landed > 0.15:
                 peaks[-1] = max(peaks[-1], angle)
+            elif not stance and was_stance:
+                swing_peaks.append(angle)
+            elif not stance and swing_peaks:
+                swing_peaks[-1] = max(swing_peaks[-1], angle)
             was_stance = stance
         powered = w.device is not None and w.device.mode == "powered"
         if onset is not None and not powered and w.time >= seconds / 3:
@@ -143,6 +150,9 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
             net=w.metabolics.net_w_per_kg(),
             heat=(person.heat_j - heat0) / (w.time - t0) / s.body.mass_kg,
             dorsiflexion=float(np.mean(peaks[1:-1])) if len(peaks) > 2 else math.nan,
+            swing_dorsiflexion=(
+                float(np.mean(swing_peaks[1:-1])) if len(swing_peaks) > 2 else math.nan
+            ),
         )
     return out
 
@@ -155,11 +165,12 @@ RANGES = (
     ("stride", 1.0, 1.2, 1000.0),
     ("power", 2.5, 4.0, 1000.0),
     ("dorsiflexion", 8.0, 14.0, 1000.0),
+    ("swing_dorsiflexion", -5.0, 8.0, 1000.0),
 )
 
 
-def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float, float]) -> float:
-    x, start, walks, seconds, metabolic_weight = job
+def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float, dict[str, float]]) -> float:
+    x, start, walks, seconds, weights = job
     gains = decode(np.asarray(x), start)
     total = 0.0
     for k, (number, onset) in enumerate(walks):
@@ -174,8 +185,8 @@ def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float, float]) -> float
         for key, lo, hi, weight in RANGES:
             v = r[key]
             out = 1.0 if v != v else max(lo - v, 0.0, v - hi) / (hi - lo)
-            total += weight * out**2
-        total += min(metabolic_weight * r["net"] + 5.0 * r["heat"], 5000.0)
+            total += weights.get(key, weight) * out**2
+        total += min(weights["metabolic"] * r["net"] + 5.0 * r["heat"], 5000.0)
     return total
 
 
@@ -192,6 +203,18 @@ def main() -> None:
         help="subject, or subject:onset for a powered walk wearing the exoskeleton",
     )
     ap.add_argument("--metabolic-weight", type=float, default=40.0, help="cost per W/kg net")
+    ap.add_argument(
+        "--dorsiflexion-weight",
+        type=float,
+        default=1000.0,
+        help="weight of the stance dorsiflexion's range",
+    )
+    ap.add_argument(
+        "--swing-dorsiflexion-weight",
+        type=float,
+        default=0.0,
+        help="weight of the swing's peak dorsiflexion's range (0 in stages 1-5)",
+    )
     ap.add_argument("--start", type=Path, help="JSON of ReflexGains to start from")
     ap.add_argument("--out", type=Path, default=Path("experiments/reflex_search/best.json"))
     ap.add_argument("--workers", type=int, default=2)
@@ -200,13 +223,18 @@ def main() -> None:
     walks: list[Walk] = [
         (int(w.split(":")[0]), float(w.split(":")[1]) if ":" in w else None) for w in a.walks
     ]
+    weights = {
+        "metabolic": a.metabolic_weight,
+        "dorsiflexion": a.dorsiflexion_weight,
+        "swing_dorsiflexion": a.swing_dorsiflexion_weight,
+    }
     options = {"seed": a.seed, "maxfevals": a.evaluations, "verbose": -9}
     es = cma.CMAEvolutionStrategy(np.zeros(len(NAMES)), a.sigma, options)
     best = math.inf
     with a.out.with_suffix(".log").open("w") as log, multiprocessing.Pool(a.workers) as pool:
         while not es.stop():
             xs = es.ask()
-            fs = pool.map(cost, [(x, start, walks, a.seconds, a.metabolic_weight) for x in xs])
+            fs = pool.map(cost, [(x, start, walks, a.seconds, weights) for x in xs])
             es.tell(xs, fs)
             i = int(np.argmin(fs))
             if fs[i] < best:

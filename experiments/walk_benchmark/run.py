@@ -1,10 +1,12 @@
 """The 60-minute walks of issue 3: subjects 0-7, unassisted and with ankle assistance.
 
-Runs one walk at a time (one process: the machine is shared) and writes one JSON object per walk
-to `results.jsonl` next to this file, then prints the gait table in Markdown. Usage:
+Runs `--workers` walks at a time (one by default: the machine is shared) and writes one JSON
+object per walk to `results.jsonl` next to this file, in the order of the walks, then prints the
+gait table in Markdown. Usage:
 
-    python experiments/walk_benchmark/run.py [--minutes 60] [--subjects 0-7]
-        [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10] [--out FILE]
+    python experiments/walk_benchmark/run.py [--person tracking|reflex] [--minutes 60]
+        [--subjects 0-7] [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10]
+        [--workers 1] [--out FILE]
 
 It first checks the force plates' gait events against the simulator's contact changes over
 `--events-minutes` of subject 0's walk.
@@ -12,12 +14,14 @@ It first checks the force plates' gait events against the simulator's contact ch
 
 import argparse
 import json
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 from sim.eventcheck import check_events
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
-from sim.walker import Walker
+from sim.walker import Walker, WalkerConfig
 
 HERE = Path(__file__).resolve().parent
 COLUMNS = [
@@ -81,36 +85,36 @@ def main() -> None:
     parser.add_argument(
         "--no-unassisted", dest="unassisted", action="store_false", help="skip the unassisted walks"
     )
+    parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
+    parser.add_argument("--workers", type=int, default=1, help="walks at a time")
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
     if args.events_minutes > 0:
-        walker = Walker(subject(0))
+        walker = Walker(subject(0), WalkerConfig(person=args.person))
         check = check_events(walker, 60.0 * args.events_minutes)
         print(
             f"events over {args.events_minutes:g} min, subject 0: {check} ok={check.ok} "
             f"fell={walker.fell}",
             flush=True,
         )
+    configs = []
+    for number in args.subjects:
+        common: dict[str, Any] = {
+            "subject": number,
+            "minutes": args.minutes,
+            "person": args.person,
+            "assist_fraction": args.assist_fraction,
+        }
+        if args.unassisted:
+            configs.append(WalkConfig(**common))
+        configs += [WalkConfig(exo="powered", p=p, **common) for p in args.onsets]
     rows = []
-    with args.out.open("w") as out:
-        for number in args.subjects:
-            configs = [WalkConfig(subject=number, minutes=args.minutes)] if args.unassisted else []
-            configs += [
-                WalkConfig(
-                    subject=number,
-                    exo="powered",
-                    p=p,
-                    minutes=args.minutes,
-                    assist_fraction=args.assist_fraction,
-                )
-                for p in args.onsets
-            ]
-            for config in configs:
-                result = walk(config)
-                print(json.dumps(result), flush=True)
-                rows.append(result)
-                out.write(json.dumps(result) + "\n")
-                out.flush()
+    with args.out.open("w") as out, ProcessPoolExecutor(args.workers) as pool:
+        for result in pool.map(walk, configs):
+            print(json.dumps(result), flush=True)
+            rows.append(result)
+            out.write(json.dumps(result) + "\n")
+            out.flush()
     print(table(rows))
 
 
