@@ -15,10 +15,10 @@ the walk on. The cost:
   and peak ankle power, of the stance's peak dorsiflexion (people: about 10 degrees, Winter
   1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull) and of the swing's
   (people: about 0-5 degrees; a swing ankle far more dorsiflexed leaves no room for the device's
-  strap to be taut in late stance yet slack in swing), each 1000 per range width squared (100
-  for toe off, `--dorsiflexion-weight` and `--swing-dorsiflexion-weight` for the dorsiflexions);
-  `--metabolic-weight` (40 by default) x the net metabolic power (the fibres' work, W/kg) and
-  5 x the muscles' maintenance heat (W/kg, an effort measure);
+  strap to be taut in late stance yet slack in swing), each weighted per range width squared
+  (`RANGES`: 1000, 100 for toe off, 0 for the swing); 40 x the net metabolic power (the fibres'
+  work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an effort measure). `--weight NAME=W`
+  sets any of these weights (`metabolic` for the metabolic power's);
 * an assisted walk that does not fall costs nothing more.
 
     python experiments/reflex_search/search.py --start experiments/reflex_search/stage1.json \\
@@ -165,7 +165,7 @@ RANGES = (
     ("stride", 1.0, 1.2, 1000.0),
     ("power", 2.5, 4.0, 1000.0),
     ("dorsiflexion", 8.0, 14.0, 1000.0),
-    ("swing_dorsiflexion", -5.0, 8.0, 1000.0),
+    ("swing_dorsiflexion", -5.0, 8.0, 0.0),
 )
 
 
@@ -182,10 +182,10 @@ def cost(job: tuple[np.ndarray, ReflexGains, list[Walk], float, dict[str, float]
         if onset is not None:
             continue
         total += min(100.0 * (r["speed"] - 1.2) ** 2 / 0.05**2, 3000.0)
-        for key, lo, hi, weight in RANGES:
+        for key, lo, hi, _ in RANGES:
             v = r[key]
             out = 1.0 if v != v else max(lo - v, 0.0, v - hi) / (hi - lo)
-            total += weights.get(key, weight) * out**2
+            total += weights[key] * out**2
         total += min(weights["metabolic"] * r["net"] + 5.0 * r["heat"], 5000.0)
     return total
 
@@ -202,18 +202,13 @@ def main() -> None:
         default=["0", "7", "0:0.25", "6:0.5"],
         help="subject, or subject:onset for a powered walk wearing the exoskeleton",
     )
-    ap.add_argument("--metabolic-weight", type=float, default=40.0, help="cost per W/kg net")
     ap.add_argument(
-        "--dorsiflexion-weight",
-        type=float,
-        default=1000.0,
-        help="weight of the stance dorsiflexion's range",
-    )
-    ap.add_argument(
-        "--swing-dorsiflexion-weight",
-        type=float,
-        default=0.0,
-        help="weight of the swing's peak dorsiflexion's range (0 in stages 1-5)",
+        "--weight",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a cost weight other than its default: metabolic (per W/kg net, 40) or a range's "
+        f"({', '.join(f'{k} {w:g}' for k, _, _, w in RANGES)}); repeatable",
     )
     ap.add_argument("--start", type=Path, help="JSON of ReflexGains to start from")
     ap.add_argument("--out", type=Path, default=Path("experiments/reflex_search/best.json"))
@@ -223,11 +218,12 @@ def main() -> None:
     walks: list[Walk] = [
         (int(w.split(":")[0]), float(w.split(":")[1]) if ":" in w else None) for w in a.walks
     ]
-    weights = {
-        "metabolic": a.metabolic_weight,
-        "dorsiflexion": a.dorsiflexion_weight,
-        "swing_dorsiflexion": a.swing_dorsiflexion_weight,
-    }
+    weights = {"metabolic": 40.0} | {k: w for k, _, _, w in RANGES}
+    for item in a.weight:
+        name, _, value = item.partition("=")
+        if name not in weights:
+            ap.error(f"--weight: no cost term {name!r} (known: {', '.join(weights)})")
+        weights[name] = float(value)
     options = {"seed": a.seed, "maxfevals": a.evaluations, "verbose": -9}
     es = cma.CMAEvolutionStrategy(np.zeros(len(NAMES)), a.sigma, options)
     best = math.inf
