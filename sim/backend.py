@@ -63,13 +63,13 @@ class SimBackend(Backend):
         truth: GroundTruth | None = None,
     ) -> None:
         self._person = subject
-        self._exo = exo or ExoConfig()
+        self._config = config or WalkerConfig()
+        self._exo = exo or self._config.fitted_exo()
         self._landscape = terrain
         self._truth = truth or terrain.truth()
         self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
         self._breathing = breathing
         self._rng = rng
-        self._config = config or WalkerConfig()
         self._sensor: BreathSensor | None = None
         self._walker: Walker | None = None
         self._p: tuple[float, ...] | None = None

@@ -14,7 +14,8 @@ Modes: "unpowered" (worn, 150 kPa, valve never ON) and "powered" (valve ON from 
 leg's toe off, or until S reaches the actuation end if one is set). No device at all is
 `Walker(exo=None)`.
 
-Two sizing rules, both per subject and fixed when the walker is built:
+Two sizing rules, both per subject and fixed when the walker is built (the defaults fit the
+tracking person's gait; `sim.walker.WalkerConfig.fitted_exo` fits each person's):
 
 * slack: the strap's length is set so that at the OFF pressure the muscle is just slack with the
   ankle at `slack_dorsiflexion_deg` (25 degrees), beyond the walker's largest dorsiflexion in

@@ -101,33 +101,33 @@ class ReflexGains:
     `k_lean` adds the trunk's lean to the hip flexors' stimulation.
     """
 
-    pre_sol: float = 0.0192
-    pre_ta: float = 0.2632
-    pre_gas: float = 0.0023
-    pre_vas: float = 0.0165
-    pre_ham: float = 0.0544
-    pre_glu: float = 0.0139
-    pre_hfl: float = 0.0144
-    g_sol: float = 3.7002
-    g_sol_ta: float = 1.958
-    g_ta: float = 1.1651
-    ta_loff: float = 0.3973
-    g_gas: float = 0.3985
-    g_vas: float = 3.2237
-    knee_k: float = 4.5181
-    knee_off_deg: float = -14.2341
-    k_bw: float = 1.8478
-    delta_s: float = 3.4345
-    trunk_kp: float = 2.4864
-    trunk_kd: float = 0.3634
+    pre_sol: float = 0.0345
+    pre_ta: float = 0.333
+    pre_gas: float = 0.0017
+    pre_vas: float = 0.0105
+    pre_ham: float = 0.0294
+    pre_glu: float = 0.0056
+    pre_hfl: float = 0.0063
+    g_sol: float = 6.7989
+    g_sol_ta: float = 1.123
+    g_ta: float = 1.3345
+    ta_loff: float = 0.6471
+    g_gas: float = 0.2275
+    g_vas: float = 3.4316
+    knee_k: float = 1.3264
+    knee_off_deg: float = -11.1056
+    k_bw: float = 3.0953
+    delta_s: float = 1.679
+    trunk_kp: float = 3.0186
+    trunk_kd: float = 0.909
     trunk_ref_deg: float = 0.0
-    g_hfl: float = 0.2967
-    hfl_loff: float = 0.5638
-    g_ham_hfl: float = 8.5739
-    ham_loff: float = 1.4924
-    k_lean: float = 1.0181
-    g_ham: float = 0.1793
-    g_glu: float = 1.9468
+    g_hfl: float = 0.2835
+    hfl_loff: float = 1.5509
+    g_ham_hfl: float = 12.5725
+    ham_loff: float = 1.4463
+    k_lean: float = 0.4781
+    g_ham: float = 0.5011
+    g_glu: float = 1.8302
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -15,7 +15,6 @@ import mujoco
 from bilo.errors import ConfigError
 from bilo.progress import Progress
 from bilo.validation import check_int, check_range
-from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.recording import WalkRecorder
 from sim.subjects import subject as make_subject
@@ -36,7 +35,8 @@ class WalkConfig:
         p: actuation onset for "powered".
         minutes: scored walking time after the warm-up.
         warmup_s: unassisted walking before the scored window.
-        assist_fraction: the device's sizing (`ExoConfig.assist_fraction`): its torque at ON
+        assist_fraction: the device's sizing (`sim.exo.ExoConfig.assist_fraction`), fitted to
+            the person's gait (`WalkerConfig.fitted_exo`): its torque at ON
             pressure and peak late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
         person: the gait controller (`WalkerConfig.person`): "tracking" (the default, route (a))
             or "reflex" (muscles and reflexes, route (b); see `experiments/reflex_search/`).
@@ -87,8 +87,9 @@ def walk(
     """
     walking = make_subject(config.subject)
     mass = walking.body.mass_kg
-    exo = None if config.exo == "none" else ExoConfig(assist_fraction=config.assist_fraction)
-    walker = Walker(walking, WalkerConfig(person=config.person), exo=exo)
+    person = WalkerConfig(person=config.person)
+    exo = None if config.exo == "none" else person.fitted_exo(config.assist_fraction)
+    walker = Walker(walking, person, exo=exo)
     if recorder is not None:
         recorder.follow(walker)
     bare = bare_steps_per_s(walker)

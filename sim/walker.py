@@ -43,6 +43,14 @@ PersonKind = Literal["tracking", "reflex"]
 # and its muscles' dynamics need 4 ms (at 8 ms it falls within seconds).
 DEFAULT_SUBSTEPS = {"tracking": 4, "reflex": 2}
 MAX_SUBSTEPS = {"tracking": 20, "reflex": 2}
+# The exoskeleton as a lab fits it to the wearer (`ExoConfig`'s sizing and slack angles, deg):
+# its force rule holds at the person's peak stance dorsiflexion, and its strap is slack up to a
+# few degrees beyond the person's largest dorsiflexion in steady gait, so that the unpowered
+# device never brakes the swing. The tracking person dorsiflexes to 15 degrees in late stance
+# and 16-18 at most; the reflex person to 1-2 degrees in stance and 8-11 in swing (the mean of
+# each swing's peak; subjects 0-7, `experiments/reflex_search/README.md`), further in the
+# start-up's first steps: with the strap slack only up to 15 degrees subject 6 fell within 1 s.
+DEVICE_FIT_DEG = {"tracking": (15.0, 25.0), "reflex": (2.0, 17.0)}
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,15 @@ class WalkerConfig:
         """Physics steps per control tick (`substeps`, resolved)."""
         assert self.substeps is not None
         return self.substeps
+
+    def fitted_exo(self, assist_fraction: float = 0.5) -> ExoConfig:
+        """The exoskeleton fitted to this person's gait (`DEVICE_FIT_DEG`)."""
+        sizing, slack = DEVICE_FIT_DEG[self.person]
+        return ExoConfig(
+            assist_fraction=assist_fraction,
+            sizing_dorsiflexion_deg=sizing,
+            slack_dorsiflexion_deg=slack,
+        )
 
 
 class Walker:

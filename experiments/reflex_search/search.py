@@ -42,7 +42,6 @@ from typing import Any
 import cma
 import numpy as np
 
-from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.reflex import ReflexGains, ReflexPerson
 from sim.subjects import subject
@@ -99,7 +98,7 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
     """One walk's figures over its second half (see the module docstring)."""
     s = subject(number)
     config = WalkerConfig(person="reflex")
-    w = Walker(s, config, gains=gains, exo=None if onset is None else ExoConfig())
+    w = Walker(s, config, gains=gains, exo=None if onset is None else config.fitted_exo())
     person = w.person
     assert isinstance(person, ReflexPerson)
     upright = True

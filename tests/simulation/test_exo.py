@@ -10,7 +10,7 @@ from bilo.errors import ConfigError
 from sim.exo import ExoConfig
 from sim.forceplate import GaitEvent
 from sim.subjects import subject
-from sim.walker import Walker
+from sim.walker import DEVICE_FIT_DEG, Walker, WalkerConfig
 
 TICK_S = 0.008  # 4 physics steps of 2 ms
 
@@ -180,3 +180,12 @@ def test_scripted_gait_events_drive_the_valve_and_pressure_with_the_delay() -> N
             top = 600e3 - 450e3 * math.exp(-(t_off - t_on) / 0.05)
             assert p == pytest.approx(150e3 + (top - 150e3) * math.exp(-(t - t_off) / 0.05))
     assert not any(device.valves_on)
+
+
+def test_the_device_is_fitted_to_each_persons_gait() -> None:
+    # The tracking person's fit is the default device, the one its landscapes were measured with.
+    assert WalkerConfig().fitted_exo() == ExoConfig()
+    fitted = WalkerConfig(person="reflex").fitted_exo(0.3)
+    sizing, slack = DEVICE_FIT_DEG["reflex"]
+    assert (fitted.sizing_dorsiflexion_deg, fitted.slack_dorsiflexion_deg) == (sizing, slack)
+    assert fitted.assist_fraction == 0.3

@@ -7,7 +7,6 @@ import pytest
 
 from bilo.errors import ConfigError
 from sim import reflex
-from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.reflex import MUSCLES, Muscles, ReflexGains, ReflexPerson, _force_velocity
 from sim.subjects import subject
@@ -127,20 +126,29 @@ def test_reflex_person_walks_at_the_treadmill_speed(walked: Walker) -> None:
     assert 2.0 < gait.peak_ankle_power_w_per_kg < 4.5
 
 
-def test_reflex_metabolics_charge_the_fibres(walked: Walker) -> None:
+def test_reflex_metabolics_charge_the_fibres() -> None:
     """The metabolic figure is the fibres' work at Margaria's efficiencies, not the joints'."""
-    metabolics = walked.metabolics
-    fibres = metabolics.net_w_per_kg()
-    joints = metabolics.raw_net_w_per_kg()
-    assert fibres != pytest.approx(joints, rel=0.02)
-    assert 2.0 < fibres < 15.0
-    assert 2.0 < joints < 15.0
+    walker = Walker(subject(0), WalkerConfig(person="reflex"))
+    walker.step(round(2.0 / walker.tick_s))
+    metabolics = walker.metabolics
+    metabolics.reset_totals()
+    expected = 0.0
+    for _ in range(round(1.0 / walker.tick_s)):
+        walker.step()
+        power = walker.person.fibre_power()
+        assert power is not None
+        positive = np.maximum(power, 0.0).sum()
+        negative = np.maximum(-power, 0.0).sum()
+        expected += (positive / 0.25 + negative / 1.2) * walker.tick_s
+    work = metabolics.energy_j - metabolics.standing_w * metabolics.duration_s
+    assert work == pytest.approx(expected, rel=1e-9)
+    assert metabolics.raw_energy_j != pytest.approx(metabolics.energy_j, rel=1e-3)
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: net metabolic power 9.45-9.68 W/kg (fibres' work) for subjects 0-7, "
-    "experiments/reflex_search/README.md",
+    reason="not met yet: net metabolic power 7.33-7.73 W/kg (fibres' work) for subjects 0-7 over "
+    "60 minutes, experiments/reflex_search/README.md",
 )
 def test_reflex_net_metabolic_power_is_human(walked: Walker) -> None:
     assert 2.5 < walked.metabolics.net_w_per_kg() < 4.5
@@ -157,17 +165,18 @@ def test_reflex_walks_are_deterministic() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: the device, sized for a dorsiflexed stance ankle (sim/exo.py), pulls "
-    "0.03-0.18 N m/kg on the reflex person, experiments/reflex_search/README.md",
+    reason="not met yet: the fitted device pulls 0.40-0.46 N m/kg at p = 0.1 but the soleus' peak "
+    "force falls by only 3.5%, experiments/reflex_search/README.md",
 )
 def test_the_device_unloads_the_plantarflexors() -> None:
     """Assistance is felt through the physics: the soleus carries less force with the device."""
 
     def soleus_peak(powered: bool) -> float:
-        walker = Walker(subject(0), WalkerConfig(person="reflex"), exo=ExoConfig())
+        config = WalkerConfig(person="reflex")
+        walker = Walker(subject(0), config, exo=config.fitted_exo())
         walker.step(round(4.0 / walker.tick_s))
         if powered:
-            walker.set_device("powered", 0.3)
+            walker.set_device("powered", 0.1)
         peak = 0.0
         for _ in range(round(4.0 / walker.tick_s)):
             walker.step()
