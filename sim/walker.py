@@ -130,8 +130,7 @@ class Walker:
         if person is not None:
             self.person = person
         elif isinstance(gains, ReflexGains) or (gains is None and reflex):
-            tick = self.config.ticks * float(self.model.opt.timestep)
-            self.person = ReflexPerson(body.mass_kg, body.height_m, stride, tick, gains)
+            self.person = ReflexPerson(body.mass_kg, body.height_m, stride, self.tick_s, gains)
         else:
             self.person = TrackingPerson(
                 body.mass_kg,
