@@ -32,12 +32,12 @@ person's and the device's moments add up to the normative one: people keep their
 moment nearly invariant with a powered orthosis and let it do part of the work (Kao, Lewis and
 Ferris 2010, J Biomech 43:203-209).
 
-Why route (a) is the default: it was the first that walked, its landscapes are measured and
-shipped, and it runs at over 60x real time. Route (b), `sim.reflex.ReflexPerson` (muscles with
-compliant tendons under Geyer and Herr's reflexes), is the second `Person` (`bilo walk --person
-reflex`); it walks but is not yet the better person by the issue's figures and runs at about a
-tenth of the speed (`experiments/reflex_search/README.md`). `experiments/walk_benchmark/README.md`
-has what route (a) measures.
+Why route (a) is the default: it was the first that walked, and its landscapes are measured and
+shipped. Route (b), `sim.reflex.ReflexPerson` (muscles with compliant tendons under Geyer and
+Herr's reflexes), is the second `Person` (`bilo walk --person reflex`); it meets the issue's gait
+ranges where this one does not, but its metabolic power is as far from a person's and the device
+helps it only at early onsets (`experiments/reflex_search/README.md`).
+`experiments/walk_benchmark/README.md` has what route (a) measures.
 """
 
 import math

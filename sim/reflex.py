@@ -140,9 +140,9 @@ class ReflexGains:
 class Muscles:
     """The 14 muscle-tendon units of both legs: constants and state as arrays over units.
 
-    The maths runs in compiled kernels (numba) because at 4 ms ticks the walker spends most of
-    its time here: numpy on 14-element arrays is all call overhead (about 0.2 ms per tick, a
-    quarter of the physics' speed); compiled, about 5 us.
+    The maths runs in compiled kernels (numba) because at 4 ms ticks the walker spent most of
+    its time here: numpy on 14-element arrays is all call overhead (about 0.2 ms per tick, ten
+    times the tick's two physics steps); compiled, a few microseconds.
     """
 
     def __init__(self, mass_kg: float, height_m: float) -> None:
