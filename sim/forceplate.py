@@ -7,7 +7,7 @@ time is the threshold crossing; the event becomes known `debounce_s` later, whic
 an online device controller sees.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import mujoco
@@ -49,11 +49,10 @@ class DetectorConfig:
         check_range("debounce_s", self.debounce_s, 0.0, 0.1)
 
 
-@dataclass
+@dataclass(slots=True)
 class _FootState:
     loaded: bool = False
     pending_since: float | None = None
-    events: list[GaitEvent] = field(default_factory=list)
 
 
 class ForcePlates:
@@ -67,7 +66,10 @@ class ForcePlates:
             int(model.sensor_adr[model.sensor(f"grf_{side}").id]) + 2 for side in SIDES
         )
         self._feet = {side: _FootState() for side in SIDES}
+        self._sides = tuple(self._feet.items())
         self.events: list[GaitEvent] = []
+        # The forces of the last `update`, (right, left) N.
+        self.forces = (0.0, 0.0)
         self._floor = model.geom("floor").id
         self._foot_bodies = np.array([model.body(f"foot_{side}").id for side in SIDES])
 
@@ -77,25 +79,28 @@ class ForcePlates:
         return -float(sensors[self._z_right]), -float(sensors[self._z_left])
 
     def update(self, data: mujoco.MjData) -> list[GaitEvent]:
-        """Process one sample at `data.time`; return the events accepted at this sample."""
-        forces = self.vertical(data)
+        """Process one sample at `data.time`; return the events accepted at this sample.
+
+        The sample's forces are kept in `forces`.
+        """
+        self.forces = forces = self.vertical(data)
+        config = self.config
         new: list[GaitEvent] = []
         time = float(data.time)
-        for side, force in zip(SIDES, forces, strict=True):
-            foot = self._feet[side]
-            crossing = force < self.config.off_n if foot.loaded else force > self.config.on_n
+        for (side, foot), force in zip(self._sides, forces, strict=True):
+            crossing = force < config.off_n if foot.loaded else force > config.on_n
             if not crossing:
                 foot.pending_since = None
                 continue
             if foot.pending_since is None:
                 foot.pending_since = time
-            if time - foot.pending_since >= self.config.debounce_s - 1e-9:
+            if time - foot.pending_since >= config.debounce_s - 1e-9:
                 kind: EventKind = "toe_off" if foot.loaded else "heel_strike"
-                event = GaitEvent(foot.pending_since, side, kind)
+                new.append(GaitEvent(foot.pending_since, side, kind))
                 foot.loaded = not foot.loaded
                 foot.pending_since = None
-                new.append(event)
-        self.events.extend(new)
+        if new:
+            self.events.extend(new)
         return new
 
     def loaded(self, side: str) -> bool:

@@ -16,8 +16,8 @@ Gross power = standing power + sum over joints of  max(P_ce, 0) / ETA_POSITIVE
   (Maganaris, Baltzopoulos and Sargeant 1998, J Physiol 510:977-985), for a 72 kg subject.
   Hip and knee are charged as rigid joints.
 * A person made of muscles (`sim.reflex`) has its tendons in the physics: then the same
-  efficiencies are charged on its fibres' own work, muscle by muscle (`fibres` in `sample`), and
-  no tendon is inferred from the joints.
+  efficiencies are charged on its fibres' own work, the positive and the negative summed over
+  the muscles (`fibres` in `sample`), and no tendon is inferred from the joints.
 * Standing: 1.4 W/kg gross, the middle of the 1.3-1.6 W/kg that people spend standing quietly
   (e.g. Waters and Mulroy 1999, Gait Posture 9:207-231; `physiology.md`). Walking's gross is
   standing plus the work term, so net (gross - standing) is the work term alone.
@@ -28,8 +28,6 @@ reported beside the model's figure.
 """
 
 from dataclasses import dataclass
-
-import numpy as np
 
 from bilo.validation import check_range
 
@@ -90,22 +88,19 @@ class MetabolicModel:
         dt: float,
         torques: list[float],
         velocities: list[float],
-        fibres: np.ndarray | None = None,
+        fibres: tuple[float, float] | None = None,
     ) -> float:
         """Charge one tick of the person's joint torques (N m) and velocities (rad/s); W gross.
 
-        `fibres`: the power of each muscle's fibres (W) for a person made of muscles, charged
-        in place of the joints' work (see the module docstring).
+        `fibres`: for a person made of muscles, its fibres' positive and negative power (W, both
+        >= 0; `Person.fibre_power`), charged in place of the joints' work (module docstring).
         """
         inv_pos = 1.0 / self.config.eta_positive
         inv_neg = 1.0 / self.config.eta_negative
         cost = 0.0
         raw = 0.0
         if fibres is not None:
-            # A loop over floats: at the reflex person's 4 ms ticks numpy's call overhead on 14
-            # values cost a fifth of the physics' time.
-            for power in fibres.tolist():
-                cost += (power * inv_pos if power > 0.0 else -power * inv_neg) * dt
+            cost = (fibres[0] * inv_pos + fibres[1] * inv_neg) * dt
         for j in range(6):
             work = torques[j] * velocities[j] * dt
             raw += work * inv_pos if work > 0 else -work * inv_neg

@@ -81,25 +81,33 @@ class Person(Protocol):
     def control(
         self,
         time: float,
-        qpos: list[float],
-        qvel: list[float],
+        qpos: np.ndarray,
+        qvel: np.ndarray,
         grf: tuple[float, float],
         events: list[GaitEvent],
         exo_torque: tuple[float, float],
     ) -> None:
-        """Compute this tick's actuator commands (read through `commands`)."""
+        """Compute this tick's actuator commands and write them into the attached arrays.
 
-    @property
-    def commands(self) -> tuple[list[float], list[float], list[float]]:
-        """(ctrl, -kp, -kd) per actuator: force = ctrl - kp*q - kd*qdot inside the physics step.
-
-        The gains come negated, as MuJoCo's affine bias parameters, to save a copy per tick.
+        `qpos` and `qvel` are MuJoCo's own arrays (root x, z, pitch, then the joints in the
+        order of `Walker.joint_angles`): read them during the call, never keep them.
         """
 
-    def fibre_power(self) -> np.ndarray | None:
-        """Mechanical power of the person's muscle fibres over the last tick (W), for a person
-        made of muscles; None for one driven by joint torques, whose fibres' work the metabolic
-        model infers from the joints (`sim.metabolics`)."""
+    def attach(self, ctrl: np.ndarray, biasprm: np.ndarray) -> None:
+        """Write the commands into these arrays from now on: MuJoCo's `ctrl` and the actuators'
+        affine bias parameters (`actuator_biasprm`), rows 0-5 the person's joints in the order
+        of `Walker.joint_angles`. Inside each physics step, force = ctrl - kp q - kd qdot, with
+        -kp in column 1 and -kd in column 2. Until attached, a person writes into arrays of its
+        own of that shape.
+
+        Writing in place saves the walker a copy of each command per tick.
+        """
+
+    def fibre_power(self) -> tuple[float, float] | None:
+        """Mechanical power of the person's muscle fibres over the last tick, summed over the
+        muscles that shortened (positive work) and over those that lengthened (the negative
+        work, as a positive number), W; None for a person driven by joint torques, whose
+        fibres' work the metabolic model infers from the joints (`sim.metabolics`)."""
 
 
 @dataclass(frozen=True)
@@ -182,6 +190,7 @@ class TrackingPerson:
         self._ff_now = [self._ff[side].tolist() for side in SIDES]
         self._exo_sum = {side: np.zeros(n) for side in SIDES}
         self._exo_count = {side: np.zeros(n) for side in SIDES}
+        self.attach(np.zeros(6), np.zeros((6, 10)))
         self.reset(0.0)
 
     def reset(self, time: float) -> None:
@@ -200,9 +209,9 @@ class TrackingPerson:
         self._kp = [0.0] * 6
         self._kd = [0.0] * 6
 
-    @property
-    def commands(self) -> tuple[list[float], list[float], list[float]]:
-        return self._ctrl, self._kp, self._kd
+    def attach(self, ctrl: np.ndarray, biasprm: np.ndarray) -> None:
+        self._out_ctrl = ctrl
+        self._out_bias = biasprm
 
     @property
     def trunk_lean_rad(self) -> float:
@@ -250,13 +259,15 @@ class TrackingPerson:
     def control(
         self,
         time: float,
-        qpos: list[float],
-        qvel: list[float],
+        qpos_now: np.ndarray,
+        qvel_now: np.ndarray,
         grf: tuple[float, float],
         events: list[GaitEvent],
         exo_torque: tuple[float, float],
     ) -> None:
         g = self.gains
+        # Indexing lists is several times cheaper than indexing numpy arrays.
+        qpos, qvel = qpos_now.tolist(), qvel_now.tolist()
         x, _, pitch = qpos[0], qpos[1], qpos[2]
         vx, pitch_d = qvel[0], qvel[2]
         for event in events:
@@ -341,6 +352,9 @@ class TrackingPerson:
             kp[a] = 0.0
             kd[a] = 0.0
             ctrl[a] = share * (torso_torque - swing_hip_torque)
+        self._out_ctrl[:6] = ctrl
+        self._out_bias[:6, 1] = kp
+        self._out_bias[:6, 2] = kd
 
     def _ankle_x(self, leg: int, qpos: list[float]) -> float:
         """Horizontal position of leg's (0 right, 1 left) ankle, from planar kinematics."""

@@ -21,7 +21,8 @@ hip it is constant; the unit's length changes by rho r d(theta) (rho: pennation 
 the paths). The muscle constants are Geyer and Herr's Table I for an 80 kg, 1.80 m person,
 scaled here with body mass (forces) and height (lengths and moment arms).
 
-Metabolic cost: `fibre_power` gives each fibre's mechanical power, which `sim.metabolics`
+Metabolic cost: `fibre_power` gives the fibres' mechanical power, summed apart over the fibres
+that shorten and those that lengthen (`Muscles.power` has each fibre's), which `sim.metabolics`
 charges at the efficiencies of positive and negative muscle work, so that the tendons store and
 return energy at no cost. `heat_j` accumulates the muscles' activation and maintenance heat,
 1.28 %FT + 25 W per kg of muscle at full activation (Umberger, Gerritsen and Martin 2003, Comput
@@ -137,13 +138,38 @@ class ReflexGains:
             )
 
 
+def _row(table: str, index: int, doc: str) -> property:
+    return property(lambda self: getattr(self, table)[index], doc=doc)
+
+
 class Muscles:
     """The 14 muscle-tendon units of both legs: constants and state as arrays over units.
 
     The maths runs in compiled kernels (numba) because at 4 ms ticks the walker spent most of
     its time here: numpy on 14-element arrays is all call overhead (about 0.2 ms per tick, ten
-    times the tick's two physics steps); compiled, a few microseconds.
+    times the tick's two physics steps); compiled, a few microseconds. The constants and the
+    state are the rows of two arrays, `constants` and `state`, each passed to a kernel as one
+    argument (numba's dispatcher takes about 70 ns per argument and call); the named accessors
+    are views of those rows, read-only so that no assignment detaches one from the kernels.
     """
+
+    rest_length = _row(
+        "constants", 0, "Unit length with the fibre at l_opt and the tendon slack, m."
+    )
+    l_opt = _row("constants", 1, "Optimal fibre length, m.")
+    l_slack = _row("constants", 2, "Tendon slack length, m.")
+    f_max = _row("constants", 3, "Maximum isometric force, N.")
+    v_max = _row("constants", 4, "Maximum shortening velocity, m/s (negative).")
+    mass = _row("constants", 5, "Muscle mass, kg.")
+    activation = _row("state", 0, "Activation, 0.01-1.")
+    l_ce = _row("state", 1, "Fibre length, m.")
+    v_ce = _row("state", 2, "Fibre velocity over the last step, m/s (negative shortening).")
+    force = _row("state", 3, "Tendon force, N.")
+    power = _row(
+        "state",
+        4,
+        "Each fibre's mechanical power over the last step, W (positive shortening under load).",
+    )
 
     def __init__(self, mass_kg: float, height_m: float) -> None:
         size = height_m / REFERENCE_HEIGHT_M
@@ -154,14 +180,14 @@ class Muscles:
         # the joints. Dividing the unit's lengths by rho instead keeps every normalized length,
         # strain and velocity of their model while the moment arm maps both force and motion.
         rho = np.array([PATHS[m][0][-1] for m in MUSCLES])
-        self.f_max = np.tile(units[:, 0] * mass_kg / REFERENCE_MASS_KG, 2)
-        self.l_opt = np.tile(units[:, 2] * size / rho, 2)
-        self.l_slack = np.tile(units[:, 3] * size / rho, 2)
-        self.rest_length = self.l_opt + self.l_slack
-        # v_max in m/s, negative (shortening).
-        self.v_max = -np.tile(units[:, 1], 2) * self.l_opt
+        self.constants = np.empty((6, 2 * n))
+        self.constants[3] = np.tile(units[:, 0] * mass_kg / REFERENCE_MASS_KG, 2)
+        self.constants[1] = np.tile(units[:, 2] * size / rho, 2)
+        self.constants[2] = np.tile(units[:, 3] * size / rho, 2)
+        self.constants[0] = self.l_opt + self.l_slack
+        self.constants[4] = -np.tile(units[:, 1], 2) * self.l_opt
         fibre = np.tile(units[:, 2] * size, 2)
-        self.mass = self.f_max / SPECIFIC_TENSION_PA * fibre * MUSCLE_DENSITY
+        self.constants[5] = self.f_max / SPECIFIC_TENSION_PA * fibre * MUSCLE_DENSITY
         # Per unit and joint (rows): unit, joint, direction, r0, theta_max (nan: constant arm),
         # theta_ref.
         terms = []
@@ -179,12 +205,9 @@ class Muscles:
                         )
                     )
         self.terms = np.array(terms, dtype=float)
-        self.l_ce = self.l_opt.copy()
-        self.activation = np.full(2 * n, MIN_STIM)
-        self.force = np.zeros(2 * n)
-        self.v_ce = np.zeros(2 * n)
-        # Each fibre's mechanical power over the last step, W (positive shortening under load).
-        self.power = np.zeros(2 * n)
+        self.state = np.zeros((5, 2 * n))
+        self.state[0] = MIN_STIM
+        self.state[1] = self.l_opt
 
     def lengths_and_arms(self, angles: list[float]) -> tuple[np.ndarray, np.ndarray]:
         """Unit lengths (m) and signed moment arms (units x 6 joints, m) at joint `angles`."""
@@ -212,19 +235,7 @@ class Muscles:
         shorten at v_max, and the stiff tendon then rings with large spurious fibre work.
         """
         _step_units(
-            dt,
-            np.asarray(stimulation, dtype=float),
-            l_mtc,
-            iterations,
-            self.l_opt,
-            self.l_slack,
-            self.f_max,
-            self.v_max,
-            self.activation,
-            self.l_ce,
-            self.v_ce,
-            self.force,
-            self.power,
+            dt, np.asarray(stimulation, dtype=float), l_mtc, iterations, self.constants, self.state
         )
         return self.force
 
@@ -276,17 +287,12 @@ def _step_units(
     stimulation: np.ndarray,
     l_mtc: np.ndarray,
     iterations: int,
-    l_opt: np.ndarray,
-    l_slack: np.ndarray,
-    f_max: np.ndarray,
-    v_max: np.ndarray,
-    activation: np.ndarray,
-    l_ce: np.ndarray,
-    v_ce: np.ndarray,
-    force: np.ndarray,
-    power: np.ndarray,
+    constants: np.ndarray,
+    state: np.ndarray,
 ) -> None:
-    """`Muscles.step` on the state arrays, in place."""
+    """`Muscles.step` on `Muscles.state`, in place."""
+    l_opt, l_slack, f_max, v_max = constants[1], constants[2], constants[3], constants[4]
+    activation, l_ce, v_ce, force, power = state[0], state[1], state[2], state[3], state[4]
     follow = 1.0 - math.exp(-dt / TAU_ACT_S)
     for i in range(len(l_ce)):
         activation[i] += (min(max(stimulation[i], MIN_STIM), 1.0) - activation[i]) * follow
@@ -355,8 +361,12 @@ class ReflexPerson:
         self._length = np.empty(n)
         self._arms = np.empty((n, 6))
         self._stim = np.empty(n)
-        self._ctrl_kp = np.zeros((2, 6))
-        self._kd = [0.0] * 6
+        self._fibre_power = (0.0, 0.0)
+        self.attach(np.zeros(6), np.zeros((6, 10)))
+        self.reset(0.0)
+        # One tick compiles the kernel, or loads it from numba's cache, here rather than inside
+        # a walk's first, timed tick; `reset` then clears what it left.
+        self._tick(np.zeros(9), np.zeros(9), 0.0, 0.0, (True, True), (False, False))
         self.reset(0.0)
 
     @property
@@ -371,19 +381,22 @@ class ReflexPerson:
         self._head[0] = 0
         self._started = False
         self.heat_j = 0.0
-        self._ctrl_kp[:] = 0.0
+        self._fibre_power = (0.0, 0.0)
+        self._ctrl[:6] = 0.0
+        self._biasprm[:6, 1] = 0.0
         self.muscles.activation[:] = MIN_STIM
         self.muscles.force[:] = 0.0
         self.muscles.v_ce[:] = 0.0
         self.muscles.power[:] = 0.0
 
-    @property
-    def commands(self) -> tuple[list[float], list[float], list[float]]:
-        ctrl, kp = self._ctrl_kp.tolist()
-        return ctrl, kp, self._kd
+    def attach(self, ctrl: np.ndarray, biasprm: np.ndarray) -> None:
+        self._ctrl = ctrl
+        self._biasprm = biasprm
+        # No damping: within a tick the torque follows the joints through the tendons only.
+        biasprm[:6, 2] = 0.0
 
-    def fibre_power(self) -> np.ndarray:
-        return self.muscles.power
+    def fibre_power(self) -> tuple[float, float]:
+        return self._fibre_power
 
     def phase(self, side: str, time: float) -> float:
         return min((time - self.last_hs[side]) / self.stride_time, 0.999)
@@ -391,8 +404,8 @@ class ReflexPerson:
     def control(
         self,
         time: float,
-        qpos: list[float],
-        qvel: list[float],
+        qpos: np.ndarray,
+        qvel: np.ndarray,
         grf: tuple[float, float],
         events: list[GaitEvent],
         exo_torque: tuple[float, float],
@@ -409,45 +422,56 @@ class ReflexPerson:
                 self.stance[event.side] = False
         both = self.stance["r"] and self.stance["l"]
         # In double support the leg that landed first is the trailing one.
-        right_first, left_first = (
-            self.last_hs["r"] < self.last_hs["l"],
-            self.last_hs["l"] < self.last_hs["r"],
+        trailing = (
+            both and self.last_hs["r"] < self.last_hs["l"],
+            both and self.last_hs["l"] < self.last_hs["r"],
         )
-        m = self.muscles
-        heat = _reflex_tick(
-            self._gains,
-            np.asarray(qpos),
-            np.asarray(qvel),
+        self._tick(
+            qpos,
+            qvel,
             grf[0],
             grf[1],
+            (self.stance["r"], self.stance["l"]),
+            trailing,
+        )
+        self._started = True
+
+    def _tick(
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        grf_r: float,
+        grf_l: float,
+        stance: tuple[bool, bool],
+        trailing: tuple[bool, bool],
+    ) -> None:
+        m = self.muscles
+        heat, positive, negative = _reflex_tick(
+            self._gains,
+            qpos,
+            qvel,
+            grf_r,
+            grf_l,
             self.weight,
-            self.stance["r"],
-            self.stance["l"],
-            both and right_first,
-            both and left_first,
+            stance[0],
+            stance[1],
+            trailing[0],
+            trailing[1],
             not self._started,
             self.tick,
             self._delays,
             self._history,
             self._head,
             m.terms,
-            m.rest_length,
-            m.l_opt,
-            m.l_slack,
-            m.f_max,
-            m.v_max,
-            m.mass,
-            m.activation,
-            m.l_ce,
-            m.v_ce,
-            m.force,
-            m.power,
+            m.constants,
+            m.state,
             self._length,
             self._arms,
             self._stim,
-            self._ctrl_kp,
+            self._ctrl,
+            self._biasprm,
         )
-        self._started = True
+        self._fibre_power = (positive, negative)
         self.heat_j += heat * self.tick
 
 
@@ -472,28 +496,29 @@ def _reflex_tick(
     history: np.ndarray,
     head: np.ndarray,
     terms: np.ndarray,
-    rest: np.ndarray,
-    l_opt: np.ndarray,
-    l_slack: np.ndarray,
-    f_max: np.ndarray,
-    v_max: np.ndarray,
-    mass: np.ndarray,
-    activation: np.ndarray,
-    l_ce: np.ndarray,
-    v_ce: np.ndarray,
-    force: np.ndarray,
-    power: np.ndarray,
+    constants: np.ndarray,
+    state: np.ndarray,
     length: np.ndarray,
     arms: np.ndarray,
     stim: np.ndarray,
-    ctrl_kp: np.ndarray,
-) -> float:
-    """One control tick of `ReflexPerson`: reflexes, muscles, torques; the heat rate, W.
+    ctrl: np.ndarray,
+    biasprm: np.ndarray,
+) -> tuple[float, float, float]:
+    """One control tick of `ReflexPerson`: reflexes, muscles, torques.
 
-    Writes the joints' affine torque law into `ctrl_kp` (rows: torque at zero angle, and
-    d(torque)/d(angle) = -sum k r^2 from the tendons' stiffness k at fixed fibre lengths).
+    Writes the joints' affine torque law into `ctrl` (the torque at zero angle) and column 1 of
+    `biasprm` (d(torque)/d(angle) = -sum k r^2 from the tendons' stiffness k at fixed fibre
+    lengths). Returns the heat rate and the fibres' positive and negative power, W.
     """
     g = gains[0]
+    rest, l_opt, l_slack, f_max, mass = (
+        constants[0],
+        constants[1],
+        constants[2],
+        constants[3],
+        constants[5],
+    )
+    activation, l_ce, force, power = state[0], state[1], state[3], state[4]
     angles = qpos[3:9]
     _geometry(angles, terms, rest, length, arms)
     if settle:
@@ -550,31 +575,25 @@ def _reflex_tick(
             )
             stim[o + HAM] = g.pre_ham + g.g_ham * f_hip[o + HAM]
             stim[o + GLU] = g.pre_glu + g.g_glu * f_hip[o + HAM]
-    _step_units(
-        dt,
-        stim,
-        length,
-        NEWTON_ITERATIONS,
-        l_opt,
-        l_slack,
-        f_max,
-        v_max,
-        activation,
-        l_ce,
-        v_ce,
-        force,
-        power,
-    )
-    ctrl_kp[:] = 0.0
+    _step_units(dt, stim, length, NEWTON_ITERATIONS, constants, state)
+    for j in range(6):
+        ctrl[j] = 0.0
+        biasprm[j, 1] = 0.0
     heat = 0.0
+    positive = 0.0
+    negative = 0.0
     for u in range(len(force)):
         heat += activation[u] * mass[u]
+        if power[u] > 0.0:
+            positive += power[u]
+        else:
+            negative -= power[u]
         strain = max((length[u] - l_ce[u] - l_slack[u]) / l_slack[u], 0.0)
         k = 2.0 * f_max[u] * strain / (EPS_REF * EPS_REF * l_slack[u])
         for j in range(6):
             r = arms[u, j]
-            ctrl_kp[0, j] += force[u] * r
-            ctrl_kp[1, j] -= k * r * r
+            ctrl[j] += force[u] * r
+            biasprm[j, 1] -= k * r * r
     for j in range(6):
-        ctrl_kp[0, j] -= ctrl_kp[1, j] * angles[j]
-    return MAINTENANCE_W_PER_KG * heat
+        ctrl[j] -= biasprm[j, 1] * angles[j]
+    return MAINTENANCE_W_PER_KG * heat, positive, negative

@@ -150,6 +150,7 @@ class Walker:
         self.gait = GaitRecorder()
         self.metabolics = MetabolicModel(body.mass_kg, metabolic)
         self.metabolic_power_w = self.metabolics.standing_w
+        self.person.attach(self.data.ctrl, self.model.actuator_biasprm)
         self._start_pose()
 
     # -- state accessors ---------------------------------------------------------------------
@@ -223,8 +224,8 @@ class Walker:
         """Advance `ticks` control ticks (each `config.substeps` physics steps)."""
         m, d = self.model, self.data
         person, plates = self.person, self.plates
-        bias = m.actuator_biasprm
         substeps = self.config.ticks
+        dt = self.tick_s
         device = self.device
         exo = (0.0, 0.0)
         # root_z slides relative to the pelvis body's rest height.
@@ -237,29 +238,22 @@ class Walker:
                 return
             events = plates.update(d)
             self.gait.events(events)
-            grf = plates.vertical(d)
-            qpos = d.qpos.tolist()
-            if qpos[1] < fall_z:
+            if d.qpos[1] < fall_z:
                 self.fell = True
                 return
             time = float(d.time)
-            qvel = d.qvel.tolist()
             if device is not None:
                 device.events(events)
                 device.update(time)
                 exo = device.torque
-            person.control(time, qpos, qvel, grf, events, exo)
-            ctrl, kp, kd = person.commands
-            d.ctrl[:6] = ctrl
-            bias[:6, 1] = kp
-            bias[:6, 2] = kd
+            person.control(time, d.qpos, d.qvel, plates.forces, events, exo)
             torques = d.actuator_force[:6].tolist()
-            velocities = qvel[3:9]
+            velocities = d.qvel[3:9].tolist()
+            stance = person.stance
             late = (
-                person.stance["r"] and person.phase("r", time) >= LATE_STANCE,
-                person.stance["l"] and person.phase("l", time) >= LATE_STANCE,
+                stance["r"] and person.phase("r", time) >= LATE_STANCE,
+                stance["l"] and person.phase("l", time) >= LATE_STANCE,
             )
-            dt = substeps * m.opt.timestep
             self.gait.sample(dt, torques, velocities, exo, late)
             self.metabolic_power_w = self.metabolics.sample(
                 dt, torques, velocities, person.fibre_power()

@@ -1,5 +1,6 @@
 """The tracking person's gait clock, without physics."""
 
+import numpy as np
 import pytest
 
 from sim.forceplate import GaitEvent
@@ -44,8 +45,8 @@ def test_other_heel_strike_moves_stance_leg_to_push_off() -> None:
 
 def _tick(person: TrackingPerson, time: float, events: list[GaitEvent]) -> None:
     # Right hip extended and left hip flexed: the left ankle is ahead of the right.
-    qpos = [0.0, 0.0, 0.0, -0.3, 0.1, 0.0, 0.3, 0.1, 0.0]
-    person.control(time, qpos, [0.0] * 9, (0.0, 500.0), events, (0.0, 0.0))
+    qpos = np.array([0.0, 0.0, 0.0, -0.3, 0.1, 0.0, 0.3, 0.1, 0.0])
+    person.control(time, qpos, np.zeros(9), (0.0, 500.0), events, (0.0, 0.0))
 
 
 def test_toe_off_before_the_other_heel_strike_starts_the_swing_at_that_strike() -> None:

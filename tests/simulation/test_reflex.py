@@ -87,7 +87,8 @@ def test_four_newton_iterations_agree_with_a_converged_step() -> None:
         f_fast = fast.step(0.004, stim, l_mtc)
         f_exact = exact.step(0.004, stim, l_mtc, iterations=40)
         worst = max(worst, float(np.max(np.abs(f_fast - f_exact) / fast.f_max)))
-        fast.l_ce, fast.v_ce = exact.l_ce.copy(), exact.v_ce.copy()
+        fast.l_ce[:] = exact.l_ce
+        fast.v_ce[:] = exact.v_ce
     assert worst < 0.005
 
 
@@ -135,10 +136,10 @@ def test_reflex_metabolics_charge_the_fibres() -> None:
     expected = 0.0
     for _ in range(round(1.0 / walker.tick_s)):
         walker.step()
-        power = walker.person.fibre_power()
-        assert power is not None
+        power = walker.person.muscles.power
         positive = np.maximum(power, 0.0).sum()
         negative = np.maximum(-power, 0.0).sum()
+        assert walker.person.fibre_power() == pytest.approx((positive, negative), rel=1e-12)
         expected += (positive / 0.25 + negative / 1.2) * walker.tick_s
     work = metabolics.energy_j - metabolics.standing_w * metabolics.duration_s
     assert work == pytest.approx(expected, rel=1e-9)
