@@ -86,12 +86,12 @@ class ForcePlates:
         self.forces = forces = self.vertical(data)
         config = self.config
         new: list[GaitEvent] = []
-        time = float(data.time)
         for (side, foot), force in zip(self._sides, forces, strict=True):
             crossing = force < config.off_n if foot.loaded else force > config.on_n
             if not crossing:
                 foot.pending_since = None
                 continue
+            time = float(data.time)
             if foot.pending_since is None:
                 foot.pending_since = time
             if time - foot.pending_since >= config.debounce_s - 1e-9:

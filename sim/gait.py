@@ -102,24 +102,30 @@ class GaitRecorder:
         late_stance: tuple[bool, bool],
     ) -> None:
         """One tick: the person's joint torques and velocities (hip, knee, ankle; right, left)."""
-        for i, side in enumerate(SIDES):
-            acc = self._open[side]
+        opened = self._open
+        for i, acc in enumerate((opened["r"], opened["l"])):
             if acc is None:
                 continue
             j = 3 * i
             # The model's ankle is dorsiflexion-positive; plantarflexion moments are negative.
-            moment = -torques[j + 2]
-            power = torques[j + 2] * velocities[j + 2]
-            if moment > acc.moment:
-                acc.moment = moment
+            ankle = torques[j + 2]
+            power = ankle * velocities[j + 2]
+            if -ankle > acc.moment:
+                acc.moment = -ankle
             if power > acc.power:
                 acc.power = power
             if -exo[i] > acc.exo:
                 acc.exo = -exo[i]
             if late_stance[i]:
-                acc.ankle_work += max(power, 0.0) * dt
-                acc.hip_work += max(torques[j] * velocities[j], 0.0) * dt
-                acc.knee_work += max(torques[j + 1] * velocities[j + 1], 0.0) * dt
+                hip = torques[j] * velocities[j]
+                knee = torques[j + 1] * velocities[j + 1]
+                # Only the positive work counts (conditionals: max() is a slow call per tick).
+                if power > 0.0:
+                    acc.ankle_work += power * dt
+                if hip > 0.0:
+                    acc.hip_work += hip * dt
+                if knee > 0.0:
+                    acc.knee_work += knee * dt
 
     def window(self, start: float, end: float = float("inf")) -> list[Stride]:
         """Strides that begin at or after `start` and end by `end`."""

@@ -366,7 +366,7 @@ class ReflexPerson:
         self.reset(0.0)
         # One tick compiles the kernel, or loads it from numba's cache, here rather than inside
         # a walk's first, timed tick; `reset` then clears what it left.
-        self._tick(np.zeros(9), np.zeros(9), 0.0, 0.0, (True, True), (False, False))
+        self.control(0.0, np.zeros(9), np.zeros(9), (0.0, 0.0), [], (0.0, 0.0))
         self.reset(0.0)
 
     @property
@@ -394,6 +394,25 @@ class ReflexPerson:
         self._biasprm = biasprm
         # No damping: within a tick the torque follows the joints through the tendons only.
         biasprm[:6, 2] = 0.0
+        m = self.muscles
+        # The kernel's arguments that stay the same objects from tick to tick (arrays it
+        # updates in place), gathered once: looking them up each tick cost a microsecond.
+        self._kernel_args = (
+            self._gains,
+            self.weight,
+            self.tick,
+            self._delays,
+            self._history,
+            self._head,
+            m.terms,
+            m.constants,
+            m.state,
+            self._length,
+            self._arms,
+            self._stim,
+            ctrl,
+            biasprm,
+        )
 
     def fibre_power(self) -> tuple[float, float]:
         return self._fibre_power
@@ -420,57 +439,23 @@ class ReflexPerson:
                 self.stance[event.side] = True
             else:
                 self.stance[event.side] = False
-        both = self.stance["r"] and self.stance["l"]
+        stance = self.stance
+        right, left = stance["r"], stance["l"]
         # In double support the leg that landed first is the trailing one.
-        trailing = (
-            both and self.last_hs["r"] < self.last_hs["l"],
-            both and self.last_hs["l"] < self.last_hs["r"],
-        )
-        self._tick(
+        last_r, last_l = self.last_hs["r"], self.last_hs["l"]
+        heat, positive, negative = _reflex_tick(
             qpos,
             qvel,
             grf[0],
             grf[1],
-            (self.stance["r"], self.stance["l"]),
-            trailing,
+            right,
+            left,
+            right and left and last_r < last_l,
+            right and left and last_l < last_r,
+            not self._started,
+            *self._kernel_args,
         )
         self._started = True
-
-    def _tick(
-        self,
-        qpos: np.ndarray,
-        qvel: np.ndarray,
-        grf_r: float,
-        grf_l: float,
-        stance: tuple[bool, bool],
-        trailing: tuple[bool, bool],
-    ) -> None:
-        m = self.muscles
-        heat, positive, negative = _reflex_tick(
-            self._gains,
-            qpos,
-            qvel,
-            grf_r,
-            grf_l,
-            self.weight,
-            stance[0],
-            stance[1],
-            trailing[0],
-            trailing[1],
-            not self._started,
-            self.tick,
-            self._delays,
-            self._history,
-            self._head,
-            m.terms,
-            m.constants,
-            m.state,
-            self._length,
-            self._arms,
-            self._stim,
-            self._ctrl,
-            self._biasprm,
-        )
         self._fibre_power = (positive, negative)
         self.heat_j += heat * self.tick
 
@@ -480,17 +465,17 @@ GAINS_DTYPE = np.dtype([(f.name, np.float64) for f in fields(ReflexGains)])
 
 @numba.njit(cache=True)
 def _reflex_tick(
-    gains: np.ndarray,
     qpos: np.ndarray,
     qvel: np.ndarray,
     grf_r: float,
     grf_l: float,
-    weight: float,
     stance_r: bool,
     stance_l: bool,
     trailing_r: bool,
     trailing_l: bool,
     settle: bool,
+    gains: np.ndarray,
+    weight: float,
     dt: float,
     delays: np.ndarray,
     history: np.ndarray,
@@ -526,8 +511,10 @@ def _reflex_tick(
     size = history.shape[1]
     now = (head[0] + 1) % size
     head[0] = now
-    history[0, now] = force / f_max
-    history[1, now] = l_ce / l_opt
+    # Loops, not array expressions, which would allocate a temporary each tick.
+    for u in range(len(force)):
+        history[0, now, u] = force[u] / f_max[u]
+        history[1, now, u] = l_ce[u] / l_opt[u]
     f_ankle = history[0, (now - delays[0]) % size]
     f_knee = history[0, (now - delays[1]) % size]
     f_hip = history[0, (now - delays[2]) % size]

@@ -22,6 +22,8 @@ from sim.walker import PersonKind, Walker, WalkerConfig
 
 ExoMode = Literal["none", "unpowered", "powered"]
 TICKS_PER_CHUNK = 250
+# One bare burst per this many chunks of walking: 10% more wall time, not counted as the walk's.
+BARE_EVERY_CHUNKS = 10
 
 
 @dataclass(frozen=True)
@@ -64,18 +66,51 @@ class WalkConfig:
         WalkerConfig(person=self.person)  # checks the person's name, with its message
 
 
-def bare_steps_per_s(walker: Walker, steps: int = 20000) -> float:
-    """Plain `mj_step` of the walker's model from its start state, batched as the walk batches."""
-    model = walker.model
-    data = mujoco.MjData(model)
-    data.qpos[:] = walker.start_qpos
-    data.qvel[:] = walker.start_qvel
-    substeps = walker.config.ticks
-    calls = steps // substeps
-    begin = time.perf_counter()
-    for _ in range(calls):
-        mujoco.mj_step(model, data, nstep=substeps)
-    return calls * substeps / (time.perf_counter() - begin)
+class BareClock:
+    """Times plain `mj_step` of the walker's model on the walk's own states, beside the walk.
+
+    Every `every` chunks of walking, a scratch copy of the walker's present state steps one
+    chunk's worth of physics steps with nothing else, batched as the walk batches them. Timing
+    bare stepping on the states the walk passes through (contacts, a loaded or swinging leg)
+    and in short bursts spread over the walk, rather than once from the start pose, lets both
+    figures see the same machine: a single burst at the start, on a body that then fell and lay
+    on the floor, gave ratios that scattered from 0.4 to 0.9 between identical walks.
+    """
+
+    def __init__(self, walker: Walker, every: int = BARE_EVERY_CHUNKS) -> None:
+        self._walker = walker
+        self._scratch = mujoco.MjData(walker.model)
+        self._every = every
+        self._chunks = 0
+        self.steps = 0
+        self.seconds = 0.0
+
+    def chunk_done(self) -> None:
+        """Call after each chunk of walking; times a burst every `every` chunks."""
+        self._chunks += 1
+        if self._chunks % self._every == 0 and not self._walker.fell:
+            self.burst()
+
+    def burst(self) -> None:
+        walker, scratch = self._walker, self._scratch
+        model, data = walker.model, walker.data
+        scratch.time = data.time
+        scratch.qpos[:] = data.qpos
+        scratch.qvel[:] = data.qvel
+        scratch.act[:] = data.act
+        scratch.ctrl[:] = data.ctrl
+        # The solver's warm start too, or its first steps would iterate more than the walk's.
+        scratch.qacc_warmstart[:] = data.qacc_warmstart
+        substeps = walker.config.ticks
+        begin = time.perf_counter()
+        for _ in range(TICKS_PER_CHUNK):
+            mujoco.mj_step(model, scratch, nstep=substeps)
+        self.seconds += time.perf_counter() - begin
+        self.steps += TICKS_PER_CHUNK * substeps
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.steps / self.seconds if self.seconds > 0 else float("nan")
 
 
 def walk(
@@ -92,18 +127,21 @@ def walk(
     walker = Walker(walking, person, exo=exo)
     if recorder is not None:
         recorder.follow(walker)
-    bare = bare_steps_per_s(walker)
+    bare = BareClock(walker)
     total = config.warmup_s + 60.0 * config.minutes
     if progress is not None:
         progress.start(f"walk subject {config.subject}", total, "s")
     begin = time.perf_counter()
-    _advance(walker, config.warmup_s, progress, total, recorder)
+    _advance(walker, config.warmup_s, bare, progress, total, recorder)
     if config.exo == "powered":
         walker.set_device("powered", config.p)
     start_t, start_x = walker.time, float(walker.data.qpos[0])
     walker.metabolics.reset_totals()
-    _advance(walker, total, progress, total, recorder)
-    wall = time.perf_counter() - begin
+    _advance(walker, total, bare, progress, total, recorder)
+    if bare.steps == 0:
+        # A walk shorter than a burst's spacing (or one that fell early) still gets a figure.
+        bare.burst()
+    wall = time.perf_counter() - begin - bare.seconds
     if progress is not None:
         progress.finish()
     scored = summarize(walker.gait.window(start_t), mass)
@@ -140,7 +178,7 @@ def walk(
         "mass_kg": mass,
         "physics_steps": steps,
         "steps_per_s": steps / wall,
-        "bare_steps_per_s": bare,
+        "bare_steps_per_s": bare.steps_per_s,
         "realtime_factor": walker.time / wall,
     }
 
@@ -148,6 +186,7 @@ def walk(
 def _advance(
     walker: Walker,
     until: float,
+    bare: BareClock,
     progress: Progress | None,
     total: float,
     recorder: WalkRecorder | None = None,
@@ -157,6 +196,7 @@ def _advance(
             walker.step(TICKS_PER_CHUNK)
         else:
             recorder.walk(TICKS_PER_CHUNK)
+        bare.chunk_done()
         if progress is not None:
             progress.update(walker.time, "fell" if walker.fell else "")
 

@@ -9,7 +9,7 @@ import pytest
 
 from sim.eventcheck import check_events
 from sim.subjects import subject
-from sim.walk import WalkConfig, walk
+from sim.walk import TICKS_PER_CHUNK, BareClock, WalkConfig, walk
 from sim.walker import Walker
 
 pytestmark = pytest.mark.slow
@@ -26,6 +26,22 @@ def test_force_plate_events_match_true_contact_changes() -> None:
     # come at push-off (the toe leaves the floor and touches it again for a few milliseconds just
     # before toe off), in most strides but not more than once per stride of a leg.
     assert check.blips <= 0.5 * check.true_events
+
+
+def test_bare_clock_steps_a_copy_of_the_walk_every_few_chunks() -> None:
+    walker = Walker(subject(0))
+    walker.step(100)
+    qpos, qvel, time = walker.data.qpos.copy(), walker.data.qvel.copy(), walker.time
+    clock = BareClock(walker, every=2)
+    clock.chunk_done()
+    assert clock.steps == 0
+    clock.chunk_done()
+    assert clock.steps == TICKS_PER_CHUNK * walker.config.ticks
+    assert clock.seconds > 0.0
+    # The burst stepped its own copy: the walk is where it was.
+    np.testing.assert_array_equal(walker.data.qpos, qpos)
+    np.testing.assert_array_equal(walker.data.qvel, qvel)
+    assert walker.time == time
 
 
 @pytest.fixture(scope="module", params=[0, 5])
