@@ -15,10 +15,12 @@ the walk on. The cost:
   and peak ankle power, of the stance's peak dorsiflexion (people: about 10 degrees, Winter
   1991; it is where the exoskeleton, sized for a dorsiflexed ankle, can pull) and of the swing's
   (people: about 0-5 degrees; a swing ankle far more dorsiflexed leaves no room for the device's
-  strap to be taut in late stance yet slack in swing), each weighted per range width squared
-  (`RANGES`: 1000, 100 for toe off, 0 for the swing); 40 x the net metabolic power (the fibres'
-  work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an effort measure). `--weight NAME=W`
-  sets any of these weights (`metabolic` for the metabolic power's);
+  strap to be taut in late stance yet slack in swing) and of the ankle's share of the late
+  stance's positive joint work (people: the largest share), each weighted per range width
+  squared (`RANGES`: 1000, 100 for toe off, 0 for the swing and the ankle's share); 40 x the net
+  metabolic power (the fibres' work, W/kg) and 5 x the muscles' maintenance heat (W/kg, an
+  effort measure). `--weight NAME=W` sets any of these weights (`metabolic` for the metabolic
+  power's);
 * an assisted walk that does not fall costs nothing more.
 
     python experiments/reflex_search/search.py --start experiments/reflex_search/stage1.json \\
@@ -152,6 +154,7 @@ def walk(gains: ReflexGains, number: int, seconds: float, onset: float | None) -
             swing_dorsiflexion=(
                 float(np.mean(swing_peaks[1:-1])) if len(swing_peaks) > 2 else math.nan
             ),
+            ankle_share=g.late_stance_work_share_ankle,
         )
     return out
 
@@ -165,6 +168,7 @@ RANGES = (
     ("power", 2.5, 4.0, 1000.0),
     ("dorsiflexion", 8.0, 14.0, 1000.0),
     ("swing_dorsiflexion", -5.0, 8.0, 0.0),
+    ("ankle_share", 0.5, 0.8, 0.0),
 )
 
 
