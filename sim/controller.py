@@ -40,6 +40,8 @@ class Event(Protocol):
 class _Leg:
     def __init__(self) -> None:
         self.strides: deque[float] = deque(maxlen=FIR_TAPS)
+        # The strides' mean, kept with them: the valves read it every control tick.
+        self.mean_stride: float | None = None
         self.heel_strike: float | None = None
         self.toed_off = True
 
@@ -47,15 +49,16 @@ class _Leg:
         if event.kind == "heel_strike":
             if self.heel_strike is not None:
                 self.strides.append(event.time - self.heel_strike)
+                self.mean_stride = sum(self.strides) / len(self.strides)
             self.heel_strike = event.time
             self.toed_off = False
         elif event.kind == "toe_off":
             self.toed_off = True
 
     def phase(self, time: float) -> float | None:
-        if self.heel_strike is None or not self.strides:
+        if self.heel_strike is None or self.mean_stride is None:
             return None
-        return (time - self.heel_strike) / (sum(self.strides) / len(self.strides))
+        return (time - self.heel_strike) / self.mean_stride
 
 
 class PhaseThresholdController:
@@ -94,8 +97,7 @@ class PhaseThresholdController:
 
     def stride_estimate(self, side: str) -> float | None:
         """The 5-stride moving average of the leg's stride time (s), or None."""
-        strides = self._legs[side].strides
-        return sum(strides) / len(strides) if strides else None
+        return self._legs[side].mean_stride
 
     def valve(self, side: str, time: float) -> bool:
         """Whether leg `side`'s valve is ON at `time`."""

@@ -86,5 +86,7 @@ class PressureLine:
             return
         config = self.config
         target, tau = (config.on_pa, config.rise_s) if self._on else (config.off_pa, config.fall_s)
-        self._pressure = target + (self._pressure - target) * math.exp(-dt / tau)
+        # A settled pressure stays exactly where it is: the exponential is skipped, not changed.
+        if self._pressure != target:
+            self._pressure = target + (self._pressure - target) * math.exp(-dt / tau)
         self._time = time
