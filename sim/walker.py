@@ -217,8 +217,6 @@ class Walker:
         d.qpos[1] -= lowest - m.geom_size[m.geom("heel_r").id][0] + 0.002
         d.qvel[0] = person.target_speed
         mujoco.mj_forward(m, d)
-        self.start_qpos = d.qpos.copy()
-        self.start_qvel = d.qvel.copy()
 
     def step(self, ticks: int = 1) -> None:
         """Advance `ticks` control ticks (each `config.substeps` physics steps)."""
