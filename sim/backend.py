@@ -11,16 +11,21 @@ the subject starts walking, the walker first walks `PREROLL_S` unassisted and un
 treadmill's start-up: the simulated person's start from a standing pose at full speed is not a
 person's, and the device's controller needs five strides for its phase estimate), with the
 device worn unpowered, as its landscape was measured. The device is the one its landscape was
-measured with (`sim.exo.ExoConfig`).
+measured with (`sim.landscape.LandscapeConfig.exo`).
 
 The subject's ground truth (true optimum, reduction possible, the noise SD's reference cost) is
 its measured landscape (`sim.landscape`), shipped or cached: over the onset, or over the onset
 and the end (the two-parameter `sim.landscape.Surface`).
+
+The backend option ``person`` picks who walks (`sim.walker.WalkerConfig.person`): ``tracking``
+(the default) or ``reflex``, the muscle-and-reflex person whose response to the device emerges
+from its physics; each person has its own landscapes, measured with the device fitted to its
+gait. The `surrogate` backend takes the same option.
 """
 
 import logging
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
@@ -37,12 +42,11 @@ from bilo.breath import BreathSensor, BreathSettings, split_options
 from bilo.errors import ConfigError, RunError
 from bilo.parameters import check_setting, require_parameters
 from sim import landscape
-from sim.exo import ExoConfig
-from sim.landscape import Landscape
+from sim.landscape import Landscape, LandscapeConfig
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
 from sim.subjects import subject as draw_subject
-from sim.walker import Walker, WalkerConfig
+from sim.walker import PersonKind, Walker
 
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
@@ -50,7 +54,11 @@ TICKS_PER_CHUNK = 250
 
 
 class SimBackend(Backend):
-    """One simulated subject walking with the device; see the module docstring."""
+    """One simulated subject walking with the device; see the module docstring.
+
+    `walks` says who walks and with which device, as `terrain` was measured (default: the
+    tracking person); `truth` is the ground truth if not `terrain`'s (a surface's).
+    """
 
     def __init__(
         self,
@@ -58,13 +66,13 @@ class SimBackend(Backend):
         terrain: Landscape,
         breathing: BreathSettings,
         rng: np.random.Generator,
-        config: WalkerConfig | None = None,
-        exo: ExoConfig | None = None,
+        walks: LandscapeConfig | None = None,
         truth: GroundTruth | None = None,
     ) -> None:
+        walks = walks or LandscapeConfig()
         self._person = subject
-        self._config = config or WalkerConfig()
-        self._exo = exo or self._config.fitted_exo()
+        self._config = walks.walker_config
+        self._exo = walks.exo
         self._landscape = terrain
         self._truth = truth or terrain.truth()
         self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
@@ -185,37 +193,58 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
     return BreathSettings(tau_s=subject.tau_s, noise_sd=gross / subject.snr, **options)
 
 
-def landscape_of(subject: Subject) -> Landscape:
+def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
+    """How the subject's landscape is walked: by the person the backend option ``person`` names
+    (default tracking); `ConfigError` names the option for another value."""
+    person = options.get("person", LandscapeConfig.person)
+    if person not in get_args(PersonKind):
+        raise ConfigError(
+            f"backend option person must be one of {', '.join(get_args(PersonKind))} "
+            f"(got {person!r})"
+        )
+    return LandscapeConfig(person=person)
+
+
+def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:
     """The subject's landscape, saying so on stderr when it must be computed first."""
-    if landscape.find(subject.number) is None:
+    if landscape.find(subject.number, walks) is None:
         LOG.warning(
-            "subject %d: computing its landscape once (about half a minute), cached under %s",
+            "subject %d: computing its landscape (%s person) once (about half a minute), "
+            "cached under %s",
             subject.number,
+            walks.person,
             landscape.default_cache_dir(),
         )
-    return landscape.load(subject)
+    return landscape.load(subject, walks)
 
 
-def truth_of(subject: Subject, terrain: Landscape, parameters: tuple[str, ...]) -> GroundTruth:
+def truth_of(
+    subject: Subject, terrain: Landscape, parameters: tuple[str, ...], walks: LandscapeConfig
+) -> GroundTruth:
     """The subject's ground truth over `parameters`: its landscape, or its surface."""
     require_parameters(parameters, (("onset",), ("onset", "end")), "the simulated subject")
     if parameters == ("onset",):
         return terrain.truth()
-    if landscape.find(subject.number, landscape.SurfaceConfig()) is None:
+    config = landscape.SurfaceConfig(walks=walks)
+    if landscape.find(subject.number, config) is None:
         LOG.warning(
-            "subject %d: computing its onset-by-end surface once (a few minutes), cached under %s",
+            "subject %d: computing its onset-by-end surface (%s person) once (a few minutes), "
+            "cached under %s",
             subject.number,
+            walks.person,
             landscape.default_cache_dir(),
         )
-    return landscape.load_surface(subject).truth()
+    return landscape.load_surface(subject, config).truth()
 
 
 def create(request: BackendRequest) -> SimBackend:
-    """Entry point of group ``bilo.backends``; options are fields of `BreathSettings`."""
-    options, _ = split_options(request.options, (), "sim")
+    """Entry point of group ``bilo.backends``; options are ``person`` (`walks_of`) and the
+    fields of `BreathSettings`."""
+    options, own = split_options(request.options, ("person",), "sim")
+    walks = walks_of(own)
     subject = draw_subject(request.subject)
-    terrain = landscape_of(subject)
-    truth = truth_of(subject, terrain, request.parameters)
+    terrain = landscape_of(subject, walks)
+    truth = truth_of(subject, terrain, request.parameters, walks)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
     breathing = breathing_of(subject, terrain, options)
-    return SimBackend(subject, terrain, breathing, rng, truth=truth)
+    return SimBackend(subject, terrain, breathing, rng, walks, truth=truth)

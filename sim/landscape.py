@@ -20,7 +20,11 @@ every walk fell has no cost (NaN; null in the JSON) and the smoothing leaves it 
 
 Unpowered walking is measured the same way with the device worn at its OFF pressure (it never
 pulls); its scored strides give the subject's unassisted peak ankle moment. Every walk wears the
-device (`sim.exo`, sized by its own rules), unpowered through the warm-up.
+device (`sim.exo`) fitted to the walking person's gait, unpowered through the warm-up.
+
+The tracking person (`sim.person`) walks by default; the reflex person (`sim.reflex`,
+``LandscapeConfig(person="reflex")``), whose response to the device emerges from its muscles
+and reflexes, has landscapes of its own, shipped and cached under their own names and keys.
 
 The measured points are smoothed (`sim.smoothing.SmoothCost`, a smoothing spline), which is the
 `GroundTruth`'s net cost; its minimiser on the mapped range is the subject's true optimum
@@ -64,7 +68,7 @@ from sim.gait import summarize
 from sim.metabolics import MetabolicConfig
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import Subject
-from sim.walker import Walker, WalkerConfig
+from sim.walker import PersonKind, Walker, WalkerConfig
 
 # Sources that do not shape a landscape: editing them must not invalidate the caches.
 _NOT_PHYSICS = frozenset(
@@ -97,7 +101,8 @@ class LandscapeConfig:
         settle_s: walking at the setting before the scored window (adaptation).
         measure_s: the scored window.
         chunks: parts of the scored window for the standard error.
-        exo: the device every walk wears.
+        person: the gait controller that walks (`sim.walker.WalkerConfig.person`); every walk
+            wears the device fitted to that person's gait (`WalkerConfig.fitted_exo`).
     """
 
     grid_step: float = 0.025
@@ -105,7 +110,7 @@ class LandscapeConfig:
     settle_s: float = 60.0
     measure_s: float = 120.0
     chunks: int = 4
-    exo: ExoConfig = field(default_factory=ExoConfig)
+    person: PersonKind = "tracking"
 
     def __post_init__(self) -> None:
         check_range("grid_step", self.grid_step, 0.005, 0.225)
@@ -113,6 +118,18 @@ class LandscapeConfig:
         check_range("settle_s", self.settle_s, 0.0, 600.0)
         check_range("measure_s", self.measure_s, 10.0, 3600.0)
         check_int("chunks", self.chunks, 2, 100)
+        # Validates the person's name.
+        _ = self.walker_config
+
+    @property
+    def walker_config(self) -> WalkerConfig:
+        """How each walk is run."""
+        return WalkerConfig(person=self.person)
+
+    @property
+    def exo(self) -> ExoConfig:
+        """The device every walk wears."""
+        return self.walker_config.fitted_exo()
 
     def grid(self) -> FloatArray:
         lo, hi = MAPPED_RANGE
@@ -305,9 +322,12 @@ def default_cache_dir() -> Path:
 
 
 def file_name(subject: int, config: Config) -> str:
-    """The file a subject's landscape of this kind is shipped and cached as."""
+    """The file a subject's landscape of this kind is shipped and cached as: ``subject-N`` and
+    ``surface-N`` for the default person, prefixed by the person's name for another."""
     kind = "surface" if isinstance(config, SurfaceConfig) else "subject"
-    return f"{kind}-{subject:04d}.json"
+    walks = config.walks if isinstance(config, SurfaceConfig) else config
+    person = "" if walks.person == LandscapeConfig.person else f"{walks.person}-"
+    return f"{person}{kind}-{subject:04d}.json"
 
 
 def _parse(data: dict[str, Any], config: Config) -> Measured:
@@ -511,7 +531,7 @@ def _walk_once(
     end: float | None,
     shift_s: float,
 ) -> _Point:
-    walker = Walker(subject, WalkerConfig(), exo=config.exo)
+    walker = Walker(subject, config.walker_config, exo=config.exo)
     switch_on = config.warmup_s + shift_s
     _advance(walker, switch_on)
     if p is not None:

@@ -7,6 +7,7 @@ re-measures the onset landscape and the surface of the subjects given, compares 
 the shipped file bit for bit, and only if all agree writes the new key into every shipped file:
 
     python experiments/landscapes/rekey.py --subjects 0 7
+    python experiments/landscapes/rekey.py --person reflex --subjects 0 7
 
 The simulation is deterministic, so a change that alters the physics of any subject shows in
 these; where one differs, nothing is written and the landscapes must be shipped again
@@ -33,8 +34,10 @@ def _without_key(data: dict[str, object]) -> dict[str, object]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--subjects", type=int, nargs="+", default=[0, 7])
+    parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
     args = parser.parse_args()
-    configs = (LandscapeConfig(), SurfaceConfig())
+    walks = LandscapeConfig(person=args.person)
+    configs = (walks, SurfaceConfig(walks=walks))
     measure = (landscape.compute, landscape.compute_surface)
     for config, compute in zip(configs, measure, strict=True):
         for number in args.subjects:
@@ -48,7 +51,7 @@ def main() -> int:
             print(f"{path.name}: identical to a fresh measurement")
     for config in configs:
         key = landscape.code_key(config)
-        kind = landscape.file_name(0, config).split("-")[0]
+        kind = landscape.file_name(0, config).removesuffix("-0000.json")
         files = sorted(PACKAGE_DIR.glob(f"{kind}-*.json"))
         for path in files:
             data = json.loads(path.read_text())

@@ -4,10 +4,11 @@ Run after any change to the physics (tests/simulation/test_landscape.py says whe
 
     python experiments/landscapes/ship.py                 # 50 onset landscapes, 50 surfaces
     python experiments/landscapes/ship.py --subjects 8 --surfaces 0 --table
+    python experiments/landscapes/ship.py --person reflex   # the reflex person's, as reflex-*
 
 `--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
-(onset, end) surfaces of subjects 0..M-1; `--table` prints the Markdown tables (README.md here
-holds the last ones).
+(onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`); `--table`
+prints the Markdown tables (README.md here holds the last ones).
 """
 
 import argparse
@@ -25,11 +26,12 @@ from sim.subjects import subject
 PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
 
 
-def measure(job: tuple[int, bool]) -> Measured:
-    number, surface = job
+def measure(job: tuple[int, bool, str]) -> Measured:
+    number, surface, person = job
+    walks = LandscapeConfig(person=person)
     if surface:
-        return landscape.load_surface(subject(number))
-    return landscape.load(subject(number))
+        return landscape.load_surface(subject(number), SurfaceConfig(walks=walks))
+    return landscape.load(subject(number), walks)
 
 
 def table(landscapes: list[Landscape]) -> str:
@@ -69,8 +71,8 @@ def surface_table(surfaces: list[Surface]) -> str:
     return "\n".join(lines)
 
 
-def ship(kind: str, found: list[Measured], config: Config) -> None:
-    for old in PACKAGE_DIR.glob(f"{kind}-*.json"):
+def ship(found: list[Measured], config: Config) -> None:
+    for old in PACKAGE_DIR.glob(landscape.file_name(0, config).replace("0000", "*")):
         old.unlink()
     key = landscape.code_key(config)
     for item in found:
@@ -83,11 +85,12 @@ def main() -> None:
     parser.add_argument("--subjects", type=int, default=50)
     parser.add_argument("--surfaces", type=int, default=50)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
     # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
     jobs = [
-        (n, surface)
+        (n, surface, args.person)
         for n in range(max(args.subjects, args.surfaces))
         for surface, count in ((True, args.surfaces), (False, args.subjects))
         if n < count
@@ -97,8 +100,9 @@ def main() -> None:
     landscapes = [f for f in found if isinstance(f, Landscape)]
     surfaces = [f for f in found if isinstance(f, Surface)]
     PACKAGE_DIR.mkdir(exist_ok=True)
-    ship("subject", list(landscapes), LandscapeConfig())
-    ship("surface", list(surfaces), SurfaceConfig())
+    walks = LandscapeConfig(person=args.person)
+    ship(landscapes, walks)
+    ship(surfaces, SurfaceConfig(walks=walks))
     if args.table:
         print(table(landscapes))
         print()

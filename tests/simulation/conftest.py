@@ -1,5 +1,7 @@
 """Fixtures of the simulation tests."""
 
+from dataclasses import replace
+
 import pytest
 
 from sim import landscape
@@ -30,3 +32,10 @@ def surface(tiny_surface_config, tmp_path_factory) -> Surface:
     """Subject 0's surface under `tiny_surface_config`, measured once per test session."""
     cache = tmp_path_factory.mktemp("surface-cache")
     return landscape.load_surface(subject(0), tiny_surface_config, cache)
+
+
+@pytest.fixture(scope="session")
+def reflex_terrain(tiny_config, tmp_path_factory) -> Landscape:
+    """Subject 0's landscape under `tiny_config` walked by the reflex person."""
+    config = replace(tiny_config, person="reflex")
+    return landscape.load(subject(0), config, tmp_path_factory.mktemp("reflex-cache"))

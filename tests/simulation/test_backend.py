@@ -6,8 +6,10 @@ import pytest
 from bilo.backend import BackendRequest, Mode
 from bilo.breath import BreathSettings
 from bilo.errors import ConfigError
+from sim import backend as sim_backend
 from sim import surrogate
 from sim.backend import PREROLL_S, SimBackend, breathing_of
+from sim.reflex import ReflexPerson
 from sim.subjects import subject
 
 
@@ -96,7 +98,7 @@ def test_bad_settings_and_options_are_config_errors(terrain):
 
 
 def test_surrogate_is_the_same_subject_without_physics(terrain, monkeypatch):
-    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person, walks: terrain)
     backend = surrogate.create(BackendRequest(subject=0, seed=1))
     truth = backend.subject.truth
     assert truth is not None and truth.p_optimum == terrain.truth().p_optimum
@@ -125,11 +127,36 @@ def test_two_parameters_reach_the_device_and_the_surrogate_uses_the_surface(
     assert (controller.p, controller.end) == (0.25, 0.5)
     with pytest.raises(ConfigError, match=r"takes the parameters \['onset', 'end'\]"):
         backend.apply({"onset": 0.25})
-    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
-    monkeypatch.setattr(surrogate, "truth_of", lambda person, terrain, names: surface.truth())
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person, walks: terrain)
+    monkeypatch.setattr(surrogate, "truth_of", lambda *_: surface.truth())
     cheap = surrogate.create(BackendRequest(subject=0, seed=1, parameters=("onset", "end")))
     cheap.set_mode(Mode.POWERED, {"onset": 0.2, "end": 0.5})
     y = np.array([cheap.next_breath().y for _ in range(2000)])
     expected = surface.truth().gross(Mode.POWERED, (0.2, 0.5))
     noise_sd = (terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg) / person.snr
     assert y[200:].mean() == pytest.approx(expected, abs=4 * noise_sd / np.sqrt(y.size - 200))
+
+
+def test_the_person_option_picks_who_walks_and_whose_landscape(reflex_terrain, monkeypatch):
+    asked = []
+
+    def reflex_landscape(person, walks):
+        asked.append(walks.person)
+        return reflex_terrain
+
+    monkeypatch.setattr(sim_backend, "landscape_of", reflex_landscape)
+    backend = sim_backend.create(BackendRequest(subject=0, options={"person": "reflex"}))
+    assert asked == ["reflex"]
+    assert backend.subject.truth.p_optimum == reflex_terrain.truth().p_optimum
+    backend.set_mode(Mode.POWERED, {"onset": 0.13})
+    breaths = [backend.next_breath() for _ in range(3)]
+    walker = backend.walker
+    assert walker is not None and isinstance(walker.person, ReflexPerson)
+    assert walker.device is not None and walker.device.config.sizing_dorsiflexion_deg == 2.0
+    assert all(b.h_s > 0 for b in breaths)
+    with pytest.raises(ConfigError, match="backend option person must be one of tracking, reflex"):
+        sim_backend.create(BackendRequest(subject=0, options={"person": "robot"}))
+    monkeypatch.setattr(surrogate, "landscape_of", reflex_landscape)
+    cheap = surrogate.create(BackendRequest(subject=0, options={"person": "reflex"}))
+    assert asked[-1] == "reflex"
+    assert cheap.subject.truth.p_optimum == reflex_terrain.truth().p_optimum

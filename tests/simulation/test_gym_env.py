@@ -15,7 +15,7 @@ def surrogate_of(terrain, monkeypatch):
     """The surrogate backend with subject 0's short test landscape for every subject."""
     from sim import surrogate
 
-    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person, walks: terrain)
 
 
 def test_the_environment_passes_the_checker(surrogate_of):
@@ -73,8 +73,8 @@ def test_bad_arguments_are_config_errors():
 def test_two_parameters_act_on_onset_and_end(terrain, surface, monkeypatch):
     from sim import surrogate
 
-    monkeypatch.setattr(surrogate, "landscape_of", lambda person: terrain)
-    monkeypatch.setattr(surrogate, "truth_of", lambda person, terrain, names: surface.truth())
+    monkeypatch.setattr(surrogate, "landscape_of", lambda person, walks: terrain)
+    monkeypatch.setattr(surrogate, "truth_of", lambda *_: surface.truth())
     env = ExoWalkEnv(subjects=(0,), minutes=1.0, parameters=("onset", "end"))
     check_env(env)
     assert env.action_space.shape == (2,) and env.observation_space.shape == (4,)

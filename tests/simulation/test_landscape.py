@@ -78,6 +78,27 @@ def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path
     assert best <= float(truth.net_cost(np.array(first.p)).min()) + 1e-9
 
 
+def test_the_reflex_person_walks_landscapes_of_its_own(tiny_config, terrain, reflex_terrain):
+    reflex = replace(tiny_config, person="reflex")
+    assert landscape.code_key(reflex) != landscape.code_key(tiny_config)
+    assert landscape.file_name(3, reflex) == "reflex-subject-0003.json"
+    assert landscape.file_name(3, SurfaceConfig(walks=reflex)) == "reflex-surface-0003.json"
+    assert landscape.file_name(3, tiny_config) == "subject-0003.json"
+    # Each person wears the device fitted to its own gait (`WalkerConfig.fitted_exo`).
+    assert (reflex.exo.sizing_dorsiflexion_deg, reflex.exo.slack_dorsiflexion_deg) == (2.0, 17.0)
+    assert tiny_config.exo.sizing_dorsiflexion_deg == 15.0
+    assert reflex_terrain.p == terrain.p
+    assert reflex_terrain.unpowered_net_w_per_kg != terrain.unpowered_net_w_per_kg
+    assert 2.0 < reflex_terrain.unpowered_net_w_per_kg < 15.0
+    # The reflex person's push-off plantarflexes the ankle from about 0.35 of the stride, where
+    # the strap goes slack: its device pulls at the earliest onset only.
+    torque = dict(zip(reflex_terrain.p, reflex_terrain.exo_peak_torque_nm_per_kg, strict=True))
+    assert torque[0.13] > 0.1
+    assert torque[0.4675] == torque[0.58] == 0.0
+    with pytest.raises(ConfigError, match="person must be tracking or reflex"):
+        LandscapeConfig(person="robot")
+
+
 @pytest.mark.parametrize("config", [LandscapeConfig(), SurfaceConfig()], ids=["1-D", "2-D"])
 def test_shipped_landscapes_are_current(config):
     """The package's landscapes and surfaces were computed by the present physics (else CI
