@@ -114,6 +114,14 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
             "--rerun-rate body_hz must be a number of Hz",
         ),
         (["run", "--backend", "analytic", "--param", "end"], "parameters must include the onset"),
+        (
+            ["sscm", "--backend", "analytic", "--backend-opt", "person=reflex"],
+            "unknown analytic option",
+        ),
+        (
+            ["sscm", "--backend", "surrogate", "--backend-opt", "person=robot"],
+            "backend option person must be one of tracking, reflex (got 'robot')",
+        ),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, message):

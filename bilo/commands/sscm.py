@@ -7,7 +7,15 @@ from typing import Any
 
 from bilo import records
 from bilo.command import Command, Result
-from bilo.commands.common import add_backend, add_out, add_rerun, format_p, rerun_rates
+from bilo.commands.common import (
+    add_backend,
+    add_backend_options,
+    add_out,
+    add_rerun,
+    format_p,
+    parse_options,
+    rerun_rates,
+)
 from bilo.mapping import exact, schedule_rng, sscm_day
 from bilo.progress import Progress
 from bilo.records import default_dir, prepare_dir
@@ -17,6 +25,7 @@ from bilo.sscm import TAU_CONDITIONS
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     add_backend(parser)
+    add_backend_options(parser)
     parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
     parser.add_argument(
         "--exact", action="store_true", help="noise-free steady-state costs instead of the protocol"
@@ -34,7 +43,13 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _execute(args: argparse.Namespace, progress: Progress) -> Result:
-    spec = RunSpec(backend=args.backend, subject=args.subject, seed=args.seed, out_dir=args.out)
+    spec = RunSpec(
+        backend=args.backend,
+        subject=args.subject,
+        seed=args.seed,
+        out_dir=args.out,
+        backend_options=parse_options(args.backend_opt, "--backend-opt"),
+    )
     recording = args.rerun is not None or args.rerun_spawn
     with make_backend(spec, stream=STREAM_SSCM) as backend:
         if args.exact:

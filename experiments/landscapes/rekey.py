@@ -6,8 +6,7 @@ shipped landscapes stale, and re-measuring all of them takes an hour on 2 cores.
 re-measures the onset landscape and the surface of the subjects given, compares every number with
 the shipped file bit for bit, and only if all agree writes the new key into every shipped file:
 
-    python experiments/landscapes/rekey.py --subjects 0 7
-    python experiments/landscapes/rekey.py --person reflex --subjects 0 7
+    python experiments/landscapes/rekey.py --subjects 0 7     # both persons' landscapes
 
 The simulation is deterministic, so a change that alters the physics of any subject shows in
 these; where one differs, nothing is written and the landscapes must be shipped again
@@ -21,7 +20,7 @@ from pathlib import Path
 
 from bilo import records
 from sim import landscape
-from sim.landscape import LandscapeConfig, SurfaceConfig
+from sim.landscape import Config, LandscapeConfig, Measured, SurfaceConfig
 from sim.subjects import subject
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
@@ -31,20 +30,30 @@ def _without_key(data: dict[str, object]) -> dict[str, object]:
     return {k: v for k, v in data.items() if k != "key"}
 
 
+def _measure(number: int, config: Config) -> Measured:
+    if isinstance(config, SurfaceConfig):
+        return landscape.compute_surface(subject(number), config)
+    return landscape.compute(subject(number), config)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--subjects", type=int, nargs="+", default=[0, 7])
-    parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
+    parser.add_argument(
+        "--persons", nargs="+", choices=("tracking", "reflex"), default=["tracking", "reflex"]
+    )
     args = parser.parse_args()
-    walks = LandscapeConfig(person=args.person)
-    configs = (walks, SurfaceConfig(walks=walks))
-    measure = (landscape.compute, landscape.compute_surface)
-    for config, compute in zip(configs, measure, strict=True):
+    configs: list[Config] = []
+    for person in args.persons:
+        walks = LandscapeConfig(person=person)
+        configs += [walks, SurfaceConfig(walks=walks)]
+    # Every file checked before any is re-keyed.
+    for config in configs:
         for number in args.subjects:
             path = PACKAGE_DIR / landscape.file_name(number, config)
             shipped = json.loads(path.read_text())
             # A round trip through JSON, as the shipped file was written.
-            fresh = json.loads(json.dumps(compute(subject(number), config).to_json()))
+            fresh = json.loads(json.dumps(_measure(number, config).to_json()))
             if _without_key(fresh) != _without_key(shipped):
                 print(f"{path.name}: differs from a fresh measurement; ship again", file=sys.stderr)
                 return 1

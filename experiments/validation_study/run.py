@@ -2,6 +2,7 @@
 
     python experiments/validation_study/run.py                      # sim, 8 subjects
     python experiments/validation_study/run.py --backend surrogate --subjects 16
+    python experiments/validation_study/run.py --backend-opt person=reflex  # the reflex person
 
 Prints the study's Table II analogue (as `bilo study` does) and a per-subject table in Markdown.
 """
@@ -10,6 +11,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from bilo.commands.common import parse_options
 from bilo.commands.study import summarize
 from bilo.study import StudySpec, run_study
 
@@ -40,6 +42,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--minutes", type=float, default=50.0)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--backend-opt", action="append", default=[], metavar="KEY=VALUE", help="as bilo study's"
+    )
     args = parser.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="bilo-validation-study-"))
     study = run_study(
@@ -49,6 +54,7 @@ def main() -> None:
             minutes=args.minutes,
             seed=args.seed,
             out_dir=out,
+            backend_options=parse_options(args.backend_opt, "--backend-opt"),
         )
     )
     print(summarize(study))

@@ -99,7 +99,14 @@ def test_the_reflex_person_walks_landscapes_of_its_own(tiny_config, terrain, ref
         LandscapeConfig(person="robot")
 
 
-@pytest.mark.parametrize("config", [LandscapeConfig(), SurfaceConfig()], ids=["1-D", "2-D"])
+REFLEX = LandscapeConfig(person="reflex")
+
+
+@pytest.mark.parametrize(
+    "config",
+    [LandscapeConfig(), SurfaceConfig(), REFLEX, SurfaceConfig(walks=REFLEX)],
+    ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D"],
+)
 def test_shipped_landscapes_are_current(config):
     """The package's landscapes and surfaces were computed by the present physics (else CI
     recomputes them)."""
