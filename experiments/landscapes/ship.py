@@ -4,7 +4,7 @@ Run after any change to the physics (tests/simulation/test_landscape.py says whe
 
     python experiments/landscapes/ship.py                 # 50 onset landscapes, 50 surfaces
     python experiments/landscapes/ship.py --subjects 8 --surfaces 0 --table
-    python experiments/landscapes/ship.py --person reflex   # the reflex person's, as reflex-*
+    python experiments/landscapes/ship.py --person reflex --subjects 16 --surfaces 16  # reflex-*
 
 `--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
 (onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`); `--table`

@@ -15,6 +15,7 @@ from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import subject
 
 SHIPPED_SUBJECTS = range(50)
+SHIPPED_REFLEX_SUBJECTS = range(16)
 
 
 def test_grid_covers_the_mapped_range(tiny_config):
@@ -103,15 +104,20 @@ REFLEX = LandscapeConfig(person="reflex")
 
 
 @pytest.mark.parametrize(
-    "config",
-    [LandscapeConfig(), SurfaceConfig(), REFLEX, SurfaceConfig(walks=REFLEX)],
+    ("config", "subjects"),
+    [
+        (LandscapeConfig(), SHIPPED_SUBJECTS),
+        (SurfaceConfig(), SHIPPED_SUBJECTS),
+        (REFLEX, SHIPPED_REFLEX_SUBJECTS),
+        (SurfaceConfig(walks=REFLEX), SHIPPED_REFLEX_SUBJECTS),
+    ],
     ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D"],
 )
-def test_shipped_landscapes_are_current(config):
+def test_shipped_landscapes_are_current(config, subjects):
     """The package's landscapes and surfaces were computed by the present physics (else CI
     recomputes them)."""
     key = landscape.code_key(config)
-    stale = [n for n in SHIPPED_SUBJECTS if landscape.shipped(n, key, config) is None]
+    stale = [n for n in subjects if landscape.shipped(n, key, config) is None]
     assert not stale, (
         f"shipped {type(config).__name__} of subjects {stale} are missing or stale: "
         "run python experiments/landscapes/ship.py"
