@@ -9,7 +9,11 @@ from pathlib import Path
 import pytest
 
 from bilo import records
+from bilo.backends import analytic
 from bilo.cli import main
+from bilo.commands.study import summarize as study_summary
+from bilo.errors import RunError
+from bilo.study import StudySpec, run_study
 
 BILO = str(Path(sys.executable).with_name("bilo"))
 RUN_KEYS = {
@@ -294,6 +298,28 @@ def test_study_is_the_same_whatever_the_workers(tmp_path, capsys):
         abs(single["p_final"] - day["p_optimum"])
     )
     assert (tmp_path / "one" / "study.json").exists()
+
+
+def test_a_study_records_a_subject_that_fails_and_goes_on(tmp_path, monkeypatch):
+    original = analytic.create
+
+    def create(request):
+        if request.subject == 1:
+            raise RunError("subject 1 fell")
+        return original(request)
+
+    monkeypatch.setattr(analytic, "create", create)
+    study = run_study(
+        StudySpec(
+            backend="analytic", subjects=3, minutes=10.0, workers=1, out_dir=tmp_path / "study"
+        )
+    )
+    assert [r["subject"] for r in study["per_run"]] == [0, 1, 2]
+    assert study["per_run"][1]["failed"] == study["sscm_days"][1]["failed"] == "subject 1 fell"
+    assert "failed" not in study["per_run"][0] and "failed" not in study["per_run"][2]
+    text = study_summary(study)
+    assert "FAILED subject 1 (SSCM day): subject 1 fell" in text
+    assert "FAILED subject 1 (run): subject 1 fell" in text
 
 
 def _start_and_kill(argv, path, sig=signal.SIGKILL, size=100_000):

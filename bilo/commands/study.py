@@ -103,9 +103,10 @@ def summarize(study: Result) -> str:
             f"{PLAUSIBLE_TAU_S[1]:g} s (above); the subjects' true tau "
             f"{first['tau_true_mean']:.1f} +- {_cell(first['tau_true_sd'], '.1f')} s"
         )
-    for row in study["sscm_days"] + study["per_run"]:
-        if "failed" in row:
-            lines.append(f"FAILED subject {row['subject']}: {row['failed']}")
+    for what, rows in (("SSCM day", study["sscm_days"]), ("run", study["per_run"])):
+        for row in rows:
+            if "failed" in row:
+                lines.append(f"FAILED subject {row['subject']} ({what}): {row['failed']}")
     lines.append(
         "to 0.05 min: median minutes until p_k stays within 0.05 of the true optimum (n/a: "
         "more than half never did); regret: excess metabolic energy over the session"
