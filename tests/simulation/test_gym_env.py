@@ -84,3 +84,20 @@ def test_two_parameters_act_on_onset_and_end(terrain, surface, monkeypatch):
     np.testing.assert_allclose(observation[2:], [0.2, 0.5], atol=1e-6)
     assert info["net_cost_true"] == pytest.approx(float(surface.truth().cost([0.2, 0.5])[0]))
     assert info["optimum"] == surface.truth().optimum
+
+
+def test_backend_options_reach_the_backend(reflex_terrain, monkeypatch):
+    from sim import surrogate
+
+    asked = []
+
+    def landscape_of(person, walks):
+        asked.append((person.number, walks.person))
+        return reflex_terrain
+
+    monkeypatch.setattr(surrogate, "landscape_of", landscape_of)
+    env = ExoWalkEnv(subjects=(3,), minutes=1.0, backend_options={"person": "reflex"})
+    _, info = env.reset(seed=0)
+    assert asked == [(3, "reflex")]
+    assert info["p_optimum"] == reflex_terrain.truth().p_optimum
+    env.close()
