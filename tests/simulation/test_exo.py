@@ -189,3 +189,22 @@ def test_the_device_is_fitted_to_each_persons_gait() -> None:
     sizing, slack = DEVICE_FIT_DEG["reflex"]
     assert (fitted.sizing_dorsiflexion_deg, fitted.slack_dorsiflexion_deg) == (sizing, slack)
     assert fitted.assist_fraction == 0.3
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="not met yet: after minutes at p = 0.13 the tracking person's adapted ankle "
+    "feedforward leaves subjects 6 and 7 too weak a push-off when the device stops pulling "
+    "(experiments/switch_robustness/README.md)",
+)
+def test_losing_the_assistance_at_once_does_not_trip_the_walker() -> None:
+    config = WalkerConfig()
+    walker = Walker(subject(6), config, exo=config.fitted_exo())
+    walker.set_device("powered", 0.13)
+    while walker.time < 220.0 and not walker.fell:
+        walker.step(25)
+    assert not walker.fell
+    walker.set_device("powered", 0.58)
+    while walker.time < 240.0 and not walker.fell:
+        walker.step(25)
+    assert not walker.fell

@@ -1,0 +1,110 @@
+"""Abrupt changes of assistance: does the walker keep its feet when the device's setting jumps?
+
+Per subject and hold time: the 20 s warm-up with the device worn unpowered, then `--hold`
+seconds powered at onset `--from`, then the onset jumps to `--to` and the walk goes on for
+`--after` seconds. The SSCM protocol makes such jumps between its conditions; its largest, from
+the most to the least assisted, is 0.13 to 0.58 (the default). Each walk is deterministic.
+Writes one JSON line per walk and prints a Markdown table (subjects by hold times):
+
+    python experiments/switch_robustness/run.py --person tracking --subjects 0-7 \\
+        --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
+"""
+
+import argparse
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from sim.subjects import subject
+from sim.walker import Walker, WalkerConfig
+
+WARMUP_S = 20.0
+TICKS = 25
+
+
+def _subjects(text: str) -> list[int]:
+    if "-" in text:
+        low, high = text.split("-")
+        return list(range(int(low), int(high) + 1))
+    return [int(n) for n in text.split(",")]
+
+
+def jump(job: tuple[str, int, float, float, float, float]) -> dict[str, Any]:
+    """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`."""
+    person, number, hold, first, second, after = job
+    config = WalkerConfig(person=person)
+    walker = Walker(subject(number), config, exo=config.fitted_exo())
+
+    def walk_until(t: float) -> None:
+        while walker.time < t - 1e-9 and not walker.fell:
+            walker.step(TICKS)
+
+    walk_until(WARMUP_S)
+    walker.set_device("powered", first)
+    walk_until(WARMUP_S + hold)
+    fell_before = walker.fell
+    switched = walker.time
+    walker.set_device("powered", second)
+    walk_until(switched + after)
+    return {
+        "person": person,
+        "subject": number,
+        "from": first,
+        "to": second,
+        "hold_s": hold,
+        "fell_before_jump": fell_before,
+        "fell": walker.fell,
+        "fell_s_after_jump": walker.time - switched if walker.fell and not fell_before else None,
+    }
+
+
+def table(rows: list[dict[str, Any]], holds: list[float]) -> str:
+    lines = [
+        "| subject | " + " | ".join(f"{h:g} s" for h in holds) + " |",
+        "| --- |" + " --- |" * len(holds),
+    ]
+    for number in sorted({r["subject"] for r in rows}):
+        cells = []
+        for h in holds:
+            r = next(r for r in rows if r["subject"] == number and r["hold_s"] == h)
+            if r["fell_before_jump"]:
+                cells.append("fell before")
+            elif r["fell"]:
+                cells.append(f"fell {r['fell_s_after_jump']:.1f} s after")
+            else:
+                cells.append("walks")
+        lines.append(f"| {number} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
+    parser.add_argument("--subjects", default="0-7")
+    parser.add_argument("--holds", type=float, nargs="+", default=[100.0, 200.0, 300.0, 400.0])
+    parser.add_argument("--from", dest="first", type=float, default=0.13)
+    parser.add_argument("--to", dest="second", type=float, default=0.58)
+    parser.add_argument("--after", type=float, default=60.0)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    jobs = [
+        (args.person, n, h, args.first, args.second, args.after)
+        for n in _subjects(args.subjects)
+        for h in args.holds
+    ]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(jump, jobs))
+    if args.out is not None:
+        with args.out.open("w") as out:
+            for row in rows:
+                out.write(json.dumps(row) + "\n")
+    falls = sum(r["fell"] and not r["fell_before_jump"] for r in rows)
+    print(f"{args.person} person, onset {args.first} -> {args.second}: {falls} of {len(rows)} fell")
+    print(table(rows, args.holds))
+
+
+if __name__ == "__main__":
+    main()
