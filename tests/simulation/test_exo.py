@@ -194,7 +194,8 @@ def test_the_device_is_fitted_to_each_persons_gait() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="not met yet: after minutes at p = 0.13 the tracking person's adapted ankle "
-    "feedforward leaves subjects 6 and 7 too weak a push-off when the device stops pulling "
+    "feedforward leaves subjects 6 and 7 a weak push-off for a stride or two when the device "
+    "stops pulling, and they have almost no balance reaction to it "
     "(experiments/switch_robustness/README.md)",
 )
 def test_losing_the_assistance_at_once_does_not_trip_the_walker() -> None:
