@@ -4,9 +4,9 @@ The same subjects as `sim`, without the physics in the loop: the subject's stead
 are its measured landscape (`sim.landscape`, computed once by the walker and cached), smoothly
 interpolated (over the onset, or the onset and the actuation end), and the breaths come from the
 same breath model with the same tau, SNR and options as the `sim` backend's (``person`` among
-them: whose landscape). What it leaves out
-is the physics' own breath-to-breath variability and the transients of the gait's adaptation, so
-it is the cheap stand-in for algorithm tuning over thousands of runs, and `sim` is the check.
+them: whose landscape). What it leaves out is the physics' own breath-to-breath variability and
+the transients of the gait's adaptation, so it is the cheap stand-in for algorithm tuning over
+thousands of runs, and `sim` is the check.
 """
 
 import numpy as np
