@@ -25,7 +25,7 @@ gait. The `surrogate` backend takes the same option.
 
 import logging
 from collections.abc import Mapping
-from typing import Any, get_args
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from sim.landscape import Landscape, LandscapeConfig
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
 from sim.subjects import subject as draw_subject
-from sim.walker import PersonKind, Walker
+from sim.walker import Walker
 
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
@@ -195,14 +195,8 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
 
 def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
     """How the subject's landscape is walked: by the person the backend option ``person`` names
-    (default tracking); `ConfigError` names the option for another value."""
-    person = options.get("person", LandscapeConfig.person)
-    if person not in get_args(PersonKind):
-        raise ConfigError(
-            f"backend option person must be one of {', '.join(get_args(PersonKind))} "
-            f"(got {person!r})"
-        )
-    return LandscapeConfig(person=person)
+    (default tracking; `WalkerConfig` refuses another name)."""
+    return LandscapeConfig(person=options.get("person", LandscapeConfig.person))
 
 
 def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:

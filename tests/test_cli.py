@@ -124,7 +124,7 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
         ),
         (
             ["sscm", "--backend", "surrogate", "--backend-opt", "person=robot"],
-            "backend option person must be one of tracking, reflex (got 'robot')",
+            "person must be tracking or reflex (got 'robot')",
         ),
     ],
 )

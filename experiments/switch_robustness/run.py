@@ -1,12 +1,12 @@
 """Abrupt changes of assistance: does the walker keep its feet when the device's setting jumps?
 
-Per subject and hold time: the 20 s warm-up with the device worn unpowered, then `--hold`
-seconds powered at onset `--from`, then the onset jumps to `--to` and the walk goes on for
+Per subject and hold time (`--holds`, s): the 20 s warm-up with the device worn unpowered, then
+the hold powered at onset `--from`, then the onset jumps to `--to` and the walk goes on for
 `--after` seconds. The SSCM protocol makes such jumps between its conditions; its largest, from
 the most to the least assisted, is 0.13 to 0.58 (the default). Each walk is deterministic.
 Writes one JSON line per walk and prints a Markdown table (subjects by hold times):
 
-    python experiments/switch_robustness/run.py --person tracking --subjects 0-7 \\
+    python experiments/switch_robustness/run.py --person tracking \\
         --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
 """
 
@@ -22,13 +22,6 @@ from sim.walker import Walker, WalkerConfig
 
 WARMUP_S = 20.0
 TICKS = 25
-
-
-def _subjects(text: str) -> list[int]:
-    if "-" in text:
-        low, high = text.split("-")
-        return list(range(int(low), int(high) + 1))
-    return [int(n) for n in text.split(",")]
 
 
 def jump(job: tuple[str, int, float, float, float, float]) -> dict[str, Any]:
@@ -82,7 +75,7 @@ def table(rows: list[dict[str, Any]], holds: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
-    parser.add_argument("--subjects", default="0-7")
+    parser.add_argument("--subjects", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--holds", type=float, nargs="+", default=[100.0, 200.0, 300.0, 400.0])
     parser.add_argument("--from", dest="first", type=float, default=0.13)
     parser.add_argument("--to", dest="second", type=float, default=0.58)
@@ -92,7 +85,7 @@ def main() -> None:
     args = parser.parse_args()
     jobs = [
         (args.person, n, h, args.first, args.second, args.after)
-        for n in _subjects(args.subjects)
+        for n in args.subjects
         for h in args.holds
     ]
     with ProcessPoolExecutor(args.workers) as pool:

@@ -154,7 +154,7 @@ def test_the_person_option_picks_who_walks_and_whose_landscape(reflex_terrain, m
     assert walker is not None and isinstance(walker.person, ReflexPerson)
     assert walker.device is not None and walker.device.config.sizing_dorsiflexion_deg == 2.0
     assert all(b.h_s > 0 for b in breaths)
-    with pytest.raises(ConfigError, match="backend option person must be one of tracking, reflex"):
+    with pytest.raises(ConfigError, match="person must be tracking or reflex"):
         sim_backend.create(BackendRequest(subject=0, options={"person": "robot"}))
     monkeypatch.setattr(surrogate, "landscape_of", reflex_landscape)
     cheap = surrogate.create(BackendRequest(subject=0, options={"person": "reflex"}))
