@@ -16,14 +16,14 @@ these; where one differs, nothing is written and the landscapes must be shipped 
 import argparse
 import json
 import sys
-from pathlib import Path
+
+# ship.py, beside this script (on the path when it is run).
+from ship import PACKAGE_DIR, shipped_files
 
 from bilo import records
 from sim import landscape
 from sim.landscape import Config, LandscapeConfig, Measured, SurfaceConfig
 from sim.subjects import subject
-
-PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
 
 
 def _without_key(data: dict[str, object]) -> dict[str, object]:
@@ -60,12 +60,12 @@ def main() -> int:
             print(f"{path.name}: identical to a fresh measurement")
     for config in configs:
         key = landscape.code_key(config)
-        kind = landscape.file_name(0, config).removesuffix("-0000.json")
-        files = sorted(PACKAGE_DIR.glob(f"{kind}-*.json"))
+        files = shipped_files(config)
         for path in files:
             data = json.loads(path.read_text())
             data["key"] = key
             records.write_json(path, data)
+        kind = landscape.file_name(0, config).removesuffix("-0000.json")
         print(f"{len(files)} {kind} files now carry key {key}")
     return 0
 

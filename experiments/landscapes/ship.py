@@ -71,8 +71,13 @@ def surface_table(surfaces: list[Surface]) -> str:
     return "\n".join(lines)
 
 
+def shipped_files(config: Config) -> list[Path]:
+    """The package's files of this kind of landscape (`landscape.file_name`), every subject."""
+    return sorted(PACKAGE_DIR.glob(landscape.file_name(0, config).replace("0000", "*")))
+
+
 def ship(found: list[Measured], config: Config) -> None:
-    for old in PACKAGE_DIR.glob(landscape.file_name(0, config).replace("0000", "*")):
+    for old in shipped_files(config):
         old.unlink()
     key = landscape.code_key(config)
     for item in found:
