@@ -8,7 +8,7 @@ largest muscle tension seen at 150 kPa, and falls. Then the loop's speed with an
 device, measured in this process in alternating blocks. Writes `results.jsonl` next to this file
 and prints Markdown tables. Usage:
 
-    python experiments/exo_walk/run.py [--subjects 0-7] [--p 0.3] [--minutes 1] [--out FILE]
+    python experiments/exo_walk/run.py [--subjects 0 1 ... 7] [--p 0.3] [--minutes 1] [--out FILE]
         [--sweep-minutes M]
 
 With `--sweep-minutes M` it also walks every subject for M scored minutes at each onset of the
@@ -37,13 +37,6 @@ from sim.walker import Walker
 HERE = Path(__file__).resolve().parent
 WARMUP_S = 20.0
 SWEEP_ONSETS = (0.13, 0.21, 0.29, 0.37, 0.45, 0.53, 0.58)
-
-
-def _subjects(text: str) -> list[int]:
-    if "-" in text:
-        low, high = text.split("-")
-        return list(range(int(low), int(high) + 1))
-    return [int(n) for n in text.split(",")]
 
 
 def _peaks(strides: list[Stride], mass: float) -> dict[str, float | None]:
@@ -188,7 +181,7 @@ def sweep_table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--subjects", default="0-7")
+    parser.add_argument("--subjects", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--p", type=float, default=0.3)
     parser.add_argument("--minutes", type=float, default=1.0)
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
@@ -196,7 +189,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     with args.out.open("w") as out:
-        for number in _subjects(args.subjects):
+        for number in args.subjects:
             for mode, p in (("unpowered", None), ("none", None), ("powered", args.p)):
                 row = one_walk(number, mode, p, args.minutes)
                 rows.append(row)
@@ -214,7 +207,7 @@ def main() -> None:
     if args.sweep_minutes is not None:
         sweep = []
         with (args.out.parent / "sweep.jsonl").open("w") as out:
-            for number in _subjects(args.subjects):
+            for number in args.subjects:
                 for p in SWEEP_ONSETS:
                     config = WalkConfig(number, "powered", p, args.sweep_minutes)
                     row = walk(config)

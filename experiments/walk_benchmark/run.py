@@ -5,7 +5,7 @@ object per walk to `results.jsonl` next to this file, in the order of the walks,
 gait table in Markdown. Usage:
 
     python experiments/walk_benchmark/run.py [--person tracking|reflex] [--minutes 60]
-        [--subjects 0-7] [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10]
+        [--subjects 0 1 ... 7] [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10]
         [--workers 1] [--out FILE]
 
 It first checks the force plates' gait events against the simulator's contact changes over
@@ -43,13 +43,6 @@ COLUMNS = [
 ]
 
 
-def _subjects(text: str) -> list[int]:
-    if "-" in text:
-        low, high = text.split("-")
-        return list(range(int(low), int(high) + 1))
-    return [int(n) for n in text.split(",")]
-
-
 def table(rows: list[dict]) -> str:
     lines = [
         "| " + " | ".join(title for _, title, _ in COLUMNS) + " |",
@@ -72,7 +65,7 @@ def table(rows: list[dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
-    parser.add_argument("--subjects", type=_subjects, default=list(range(8)))
+    parser.add_argument("--subjects", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--onsets", type=float, nargs="*", default=[0.10, 0.35, 0.60])
     parser.add_argument(
         "--assist-fraction",
