@@ -6,11 +6,12 @@ PD law plus feedforward:
 
 * stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
   term, plus a low-gain PD on the normative ankle angle. The term does not hold the speed at
-  the target: the search (`experiments/gait_search/`) gave its integral a negative gain, so the
-  integral runs to its bound of -0.5 within the warm-up (every subject walks below 1.2 m/s) and
-  stays there, halving the push-off; with the sign turned, the push-off grows to 1.5 times and
-  the walker shuffles (strides of 0.75 s at 1.03-1.09 m/s, net 13 W/kg; 60 s walks of subjects
-  0-7, 2026-12-15). The walking speed is the one this gait settles at;
+  the target: the search (`experiments/gait_search/`) gave its integral a negative gain, so
+  while the walker is slower than 1.2 m/s (always, here) the integral runs to its bound of
+  -0.5, within 10-13 s for subjects 0-7, and stays there, and the feedforward is about 0.6 of
+  the normative moment. With the sign turned the integral runs to +0.5 and the walker
+  shuffles (strides of 0.75 s at 1.03-1.09 m/s, net 13 W/kg; 60 s walks of subjects 0-7,
+  2026-12-15). The walking speed is the one this gait settles at;
 * stance knee: a PD on the normative knee angle, compliant enough (stiffness 3.6 M g L per rad)
   to flex under load at heel strike;
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
@@ -18,11 +19,10 @@ PD law plus feedforward:
 * swing hip: the normative thigh angle in the world frame plus foot placement
   c_d * d + c_v * (v - v_target) (d: hip ahead of the stance ankle, v: hip velocity): a step
   placed further ahead when the body moves faster, the balance reaction of people (Hof 2008,
-  Hum Mov Sci 27:112-125, places the foot by the extrapolated centre of mass, about
-  0.3 rad per m/s of a leg's angle). The search tuned c_v to 0.06; at that gain losing the
-  device's assistance at once tripped subjects 6 and 7 (`experiments/switch_robustness/`), and
-  c_v is set by hand to 0.1, the value that kept every subject on its feet in those jumps
-  (at 0.12, 2 of 144 such jumps fell; at 0.2 the walker fell with the device on);
+  Hum Mov Sci 27:112-125, places the foot by the extrapolated centre of mass, about 0.3 rad
+  per m/s of a leg's angle). The search left both gains low. Raising either one by hand
+  trades one failure for another (`experiments/switch_robustness/README.md`): losing the
+  device's assistance at once trips fewer subjects, switching it on near p = 0.35 more;
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
 
 Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
@@ -147,7 +147,7 @@ class TrackingGains:
     speed_push_gain: float = 0.2869
     speed_push_integral: float = -0.3251
     foot_cd: float = 0.0107
-    foot_cv: float = 0.1
+    foot_cv: float = 0.0601
     min_swing_s: float = 0.1563
 
     def __post_init__(self) -> None:

@@ -1,10 +1,13 @@
 """Abrupt changes of assistance: does the walker keep its feet when the device's setting jumps?
 
-Per subject and hold time (`--holds`, s): the 20 s warm-up with the device worn unpowered, then
-the hold powered at onset `--from`, then the onset jumps to `--to` and the walk goes on for
-`--after` seconds. The SSCM protocol makes such jumps between its conditions; its largest, from
-the most to the least assisted, is 0.13 to 0.58 (the default). Each walk is deterministic.
-Writes one JSON line per walk and prints a Markdown table (subjects by hold times):
+Per subject, hold time (`--holds`, s) and new onset (`--to`, one or several): the 20 s warm-up
+with the device worn unpowered, then the hold powered at onset `--from`, then the onset jumps
+to the new one and the walk goes on for `--after` seconds. The SSCM protocol makes such jumps
+between its conditions; its largest, from the most to the least assisted, is 0.13 to 0.58 (the
+default). From 0.58, where the device never pulls, a jump is the assistance switched on. Each
+walk is deterministic. `--gain NAME=VALUE` (repeatable) walks the tracking person with that one
+of its `TrackingGains` changed. Writes one JSON line per walk and prints a Markdown table
+(subjects and new onsets by hold times):
 
     python experiments/switch_robustness/run.py --person tracking \\
         --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
@@ -14,9 +17,11 @@ import argparse
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
 
+from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walker import Walker, WalkerConfig
 
@@ -24,11 +29,13 @@ WARMUP_S = 20.0
 TICKS = 25
 
 
-def jump(job: tuple[str, int, float, float, float, float]) -> dict[str, Any]:
+def jump(
+    job: tuple[str, int, float, float, float, float, TrackingGains | None],
+) -> dict[str, Any]:
     """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`."""
-    person, number, hold, first, second, after = job
+    person, number, hold, first, second, after, gains = job
     config = WalkerConfig(person=person)
-    walker = Walker(subject(number), config, exo=config.fitted_exo())
+    walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
 
     def walk_until(t: float) -> None:
         while walker.time < t - 1e-9 and not walker.fell:
@@ -50,26 +57,44 @@ def jump(job: tuple[str, int, float, float, float, float]) -> dict[str, Any]:
         "fell_before_jump": fell_before,
         "fell": walker.fell,
         "fell_s_after_jump": walker.time - switched if walker.fell and not fell_before else None,
+        "gains": None if gains is None else asdict(gains),
     }
 
 
 def table(rows: list[dict[str, Any]], holds: list[float]) -> str:
     lines = [
-        "| subject | " + " | ".join(f"{h:g} s" for h in holds) + " |",
-        "| --- |" + " --- |" * len(holds),
+        "| subject | to | " + " | ".join(f"{h:g} s" for h in holds) + " |",
+        "| --- | --- |" + " --- |" * len(holds),
     ]
-    for number in sorted({r["subject"] for r in rows}):
+    for number, second in sorted({(r["subject"], r["to"]) for r in rows}):
         cells = []
         for h in holds:
-            r = next(r for r in rows if r["subject"] == number and r["hold_s"] == h)
+            r = next(
+                r for r in rows if r["subject"] == number and r["to"] == second and r["hold_s"] == h
+            )
             if r["fell_before_jump"]:
                 cells.append("fell before")
             elif r["fell"]:
                 cells.append(f"fell {r['fell_s_after_jump']:.1f} s after")
             else:
                 cells.append("walks")
-        lines.append(f"| {number} | " + " | ".join(cells) + " |")
+        lines.append(f"| {number} | {second:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _gains(changes: list[str]) -> TrackingGains:
+    """TrackingGains with NAME=VALUE changes (TrackingGains checks each value's range)."""
+    names = {f.name for f in fields(TrackingGains)}
+    values: dict[str, float] = {}
+    for change in changes:
+        name, sep, value = change.partition("=")
+        if not sep or name not in names:
+            raise SystemExit(
+                f"--gain takes NAME=VALUE with NAME one of {', '.join(sorted(names))} "
+                f"(got {change!r})"
+            )
+        values[name] = float(value)
+    return replace(TrackingGains(), **values)
 
 
 def main() -> None:
@@ -78,14 +103,25 @@ def main() -> None:
     parser.add_argument("--subjects", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--holds", type=float, nargs="+", default=[100.0, 200.0, 300.0, 400.0])
     parser.add_argument("--from", dest="first", type=float, default=0.13)
-    parser.add_argument("--to", dest="second", type=float, default=0.58)
+    parser.add_argument("--to", dest="seconds", type=float, nargs="+", default=[0.58])
     parser.add_argument("--after", type=float, default=60.0)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--gain",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="walk the tracking person with this TrackingGains field changed",
+    )
     args = parser.parse_args()
+    gains = _gains(args.gain) if args.gain else None
+    if gains is not None and args.person != "tracking":
+        parser.error("--gain changes the tracking person's gains; the person is " + args.person)
     jobs = [
-        (args.person, n, h, args.first, args.second, args.after)
+        (args.person, n, h, args.first, second, args.after, gains)
         for n in args.subjects
+        for second in args.seconds
         for h in args.holds
     ]
     with ProcessPoolExecutor(args.workers) as pool:
@@ -95,7 +131,12 @@ def main() -> None:
             for row in rows:
                 out.write(json.dumps(row) + "\n")
     falls = sum(r["fell"] and not r["fell_before_jump"] for r in rows)
-    print(f"{args.person} person, onset {args.first} -> {args.second}: {falls} of {len(rows)} fell")
+    targets = " ".join(f"{x:g}" for x in args.seconds)
+    changed = f" ({', '.join(args.gain)})" if args.gain else ""
+    print(
+        f"{args.person} person{changed}, onset {args.first:g} -> {targets}: "
+        f"{falls} of {len(rows)} fell"
+    )
     print(table(rows, args.holds))
 
 
