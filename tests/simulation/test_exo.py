@@ -209,3 +209,24 @@ def test_losing_the_assistance_at_once_does_not_trip_the_walker() -> None:
     while walker.time < 240.0 and not walker.fell:
         walker.step(25)
     assert not walker.fell
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="not met yet: switching the assistance on near p = 0.35 trips a few walks (subject 4 "
+    "at 0.365, 1 of 144 switches at 0.33-0.38; experiments/switch_robustness/README.md)",
+)
+def test_switching_the_assistance_on_mid_stance_does_not_trip_the_walker() -> None:
+    config = WalkerConfig()
+    walker = Walker(subject(4), config, exo=config.fitted_exo())
+    # The switch experiment's walk: 20 s with the device idle, 0.3 s powered at 0.58, where it
+    # never pulls, then on at 0.365.
+    while walker.time < 20.0 - 1e-9:
+        walker.step(25)
+    walker.set_device("powered", 0.58)
+    while walker.time < 20.3 - 1e-9:
+        walker.step(25)
+    walker.set_device("powered", 0.365)
+    while walker.time < 80.0 and not walker.fell:
+        walker.step(25)
+    assert not walker.fell
