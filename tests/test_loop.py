@@ -82,8 +82,10 @@ def test_ctrl_c_during_a_breath_waits_until_it_is_recorded(tmp_path):
 
     backend = create(BackendRequest(subject=0, seed=0))
     opt = InterruptedWhileTelling(KollerSettings(), p_start=0.3)
+    # Not always Python's default handler: a process started in the background ignores SIGINT.
+    before = signal.getsignal(signal.SIGINT)
     with records.RecordWriter(tmp_path / "b.jsonl") as writer, pytest.raises(KeyboardInterrupt):
         optimize(opt, backend, 3000.0, writer)
     rows = list(records.read_records(tmp_path / "b.jsonl"))
     assert len(rows) == opt.told == 50 == writer.count
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
