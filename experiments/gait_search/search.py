@@ -11,7 +11,13 @@ support, landing impacts and irregular strides, and heavy penalties for falls, u
 assisted. Usage:
 
     python experiments/gait_search/search.py [--seed 3] [--evaluations 600] [--sigma 0.2]
-        [--plan short|long] [--start gains.json] [--out experiments/gait_search/best.json]
+        [--plan short|long] [--switches] [--workers 1] [--start gains.json]
+        [--out experiments/gait_search/best.json]
+
+`--switches` adds the abrupt changes of assistance of `../switch_robustness/` to the cost (the
+assistance lost after minutes at p = 0.13, and switched on in mid-stance), the cases that fell
+with the shipped gains or with a raised foot-placement gain; `--workers` evaluates that many
+candidates at a time.
 
 The search is reproducible for a seed (CMA-ES draws from its own seeded generator and the walks
 are deterministic); its log goes to `--out` with a `.log` suffix.
@@ -20,6 +26,7 @@ are deterministic); its log goes to `--out` with a `.log` suffix.
 import argparse
 import json
 import math
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 
@@ -43,6 +50,14 @@ PLANS = {
 }
 WARMUP_S = 12.0
 ASSIST_FRACTION = 0.5
+# Abrupt changes of assistance (`--switches`), walked as `../switch_robustness/run.py` walks them
+# (20 s with the device idle first): the assistance lost, 0.13 to 0.58 after (subject, hold s),
+# and switched on, from 0.58 (idle) to (subject, onset) at (switch time s). Each walk is scored
+# on the 15 s after its switch.
+SWITCH_WARMUP_S = 20.0
+SWITCH_AFTER_S = 15.0
+SWITCH_OFF = ((6, 140.0), (6, 200.0), (6, 300.0), (7, 300.0))
+SWITCH_ON = ((4, 0.365, 20.3), (0, 0.355, 20.3), (2, 0.345, 20.0), (6, 0.355, 20.0))
 # Ticks between samples of angles and forces: enough for means, cheap in Python.
 SAMPLE_TICKS = 4
 # Accepted ranges (physiology.md), narrowed a little so that the subjects not searched fit too.
@@ -142,6 +157,43 @@ def evaluate(gains: TrackingGains, plan: str = "short") -> tuple[float, list[dic
     return cost, report
 
 
+def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
+    """The cost of falls in the `SWITCH_OFF` and `SWITCH_ON` walks, and what each walk did."""
+    jobs = [(n, 0.13, SWITCH_WARMUP_S + hold, 0.58) for n, hold in SWITCH_OFF]
+    jobs += [(n, 0.58, t, p) for n, p, t in SWITCH_ON]
+    cost = 0.0
+    report = []
+    for number, first, switch_s, second in jobs:
+        walker = Walker(
+            subject(number), gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION)
+        )
+        stages = ((None, SWITCH_WARMUP_S), (first, switch_s), (second, switch_s + SWITCH_AFTER_S))
+        for setting, until in stages:
+            if walker.fell:
+                break
+            if setting is not None:
+                walker.set_device("powered", setting)
+            while walker.time < until - 1e-9 and not walker.fell:
+                walker.step(25)
+        # Up to the switch as a fraction of its own time, then the window after it.
+        walked = (
+            min(walker.time / switch_s, 1.0) + max(walker.time - switch_s, 0.0) / SWITCH_AFTER_S
+        )
+        if walker.fell:
+            cost += 1000.0 * (2.2 - walked)
+        report.append(
+            {
+                "subject": number,
+                "from": first,
+                "to": second,
+                "switch_s": switch_s,
+                "fell": walker.fell,
+                "time": walker.time,
+            }
+        )
+    return cost, report
+
+
 def _warmed_up(person: Subject, gains: TrackingGains) -> Walker:
     walker = Walker(person, gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION))
     while walker.time < WARMUP_S and not walker.fell:
@@ -168,6 +220,22 @@ def _walk_cost(f: dict, assisted: bool) -> float:
     cost += max(f["grf_p99"] - 1.4, 0.0) ** 2 * 2.0
     cost += (f["stride_cv"] / 0.03) ** 2 * 0.5
     return cost
+
+
+class Score:
+    """A candidate's cost on a plan, with the switch walks or without (picklable for a pool)."""
+
+    def __init__(self, plan: str, with_switches: bool) -> None:
+        self.plan = plan
+        self.with_switches = with_switches
+
+    def __call__(self, gains: TrackingGains) -> tuple[float, list[dict]]:
+        cost, report = evaluate(gains, self.plan)
+        if self.with_switches:
+            extra, walks = switches(gains)
+            cost += extra
+            report += walks
+        return cost, report
 
 
 NAMES = [f.name for f in fields(TrackingGains)]
@@ -200,6 +268,8 @@ def main() -> None:
     parser.add_argument("--sigma", type=float, default=0.2)
     parser.add_argument("--start", type=Path)
     parser.add_argument("--plan", choices=sorted(PLANS), default="short")
+    parser.add_argument("--switches", action="store_true", help="add SWITCH_OFF and SWITCH_ON")
+    parser.add_argument("--workers", type=int, default=1, help="candidates at a time")
     parser.add_argument("--out", type=Path, default=HERE / "best.json")
     args = parser.parse_args()
     start = TrackingGains(**json.loads(args.start.read_text())) if args.start else TrackingGains()
@@ -208,32 +278,44 @@ def main() -> None:
         args.sigma,
         {"seed": args.seed, "maxfevals": args.evaluations, "verbose": -9},
     )
+    with ProcessPoolExecutor(args.workers) as pool:
+        _search(es, Score(args.plan, args.switches), start, pool, args.out)
+
+
+def _search(
+    es: cma.CMAEvolutionStrategy,
+    score: Score,
+    start: TrackingGains,
+    pool: ProcessPoolExecutor,
+    out: Path,
+) -> None:
     best = (math.inf, start)
-    log = args.out.with_suffix(".log").open("w")
-    cost0, report0 = evaluate(start, args.plan)
-    log.write(json.dumps({"start_cost": cost0, "report": report0}) + "\n")
-    while not es.stop():
-        xs = es.ask()
-        costs = []
-        for x in xs:
-            gains = decode(np.asarray(x), start)
-            cost, report = evaluate(gains, args.plan)
-            costs.append(cost)
-            falls = sum(1 for walk in report if walk.get("fell", True))
-            log.write(json.dumps({"cost": cost, "falls": falls, "gains": asdict(gains)}) + "\n")
-            if cost < best[0]:
-                best = (cost, gains)
-                args.out.write_text(json.dumps(asdict(gains), indent=1) + "\n")
-                log.write(
-                    json.dumps({"evals": es.countevals, "cost": cost, "report": report}) + "\n"
+    with out.with_suffix(".log").open("w") as log:
+        cost0, report0 = score(start)
+        log.write(json.dumps({"start_cost": cost0, "report": report0}) + "\n")
+        while not es.stop():
+            xs = es.ask()
+            candidates = [decode(np.asarray(x), start) for x in xs]
+            costs = []
+            for gains, (cost, report) in zip(candidates, pool.map(score, candidates), strict=True):
+                costs.append(cost)
+                falls = sum(1 for walk in report if walk.get("fell", True))
+                log.write(json.dumps({"cost": cost, "falls": falls, "gains": asdict(gains)}) + "\n")
+                if cost < best[0]:
+                    best = (cost, gains)
+                    out.write_text(json.dumps(asdict(gains), indent=1) + "\n")
+                    log.write(
+                        json.dumps({"evals": es.countevals, "cost": cost, "report": report}) + "\n"
+                    )
+                    log.flush()
+            es.tell(xs, costs)
+            log.write(
+                json.dumps(
+                    {"evals": es.countevals, "median": float(np.median(costs)), "best": best[0]}
                 )
-                log.flush()
-        es.tell(xs, costs)
-        log.write(
-            json.dumps({"evals": es.countevals, "median": float(np.median(costs)), "best": best[0]})
-            + "\n"
-        )
-        log.flush()
+                + "\n"
+            )
+            log.flush()
 
 
 if __name__ == "__main__":
