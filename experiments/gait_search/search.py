@@ -52,12 +52,19 @@ WARMUP_S = 12.0
 ASSIST_FRACTION = 0.5
 # Abrupt changes of assistance (`--switches`), walked as `../switch_robustness/run.py` walks them
 # (20 s with the device idle first): the assistance lost, 0.13 to 0.58 after (subject, hold s),
-# and switched on, from 0.58 (idle) to (subject, onset) at (switch time s). Each walk is scored
-# on the 15 s after its switch.
+# scored on the 15 s after the switch, and switched on, from 0.58 (idle) to (subject, onset) at
+# (switch time s), scored on the (s) after it (subject 5 fell 59 s after, README.md).
 SWITCH_WARMUP_S = 20.0
-SWITCH_AFTER_S = 15.0
+SWITCH_OFF_AFTER_S = 15.0
 SWITCH_OFF = ((6, 140.0), (6, 200.0), (6, 300.0), (7, 300.0))
-SWITCH_ON = ((4, 0.365, 20.3), (0, 0.355, 20.3), (2, 0.345, 20.0), (6, 0.355, 20.0))
+SWITCH_ON = (
+    (4, 0.365, 20.3, 15.0),
+    (0, 0.355, 20.3, 15.0),
+    (2, 0.345, 20.0, 15.0),
+    (6, 0.355, 20.0, 15.0),
+    (5, 0.37, 20.3, 60.0),
+    (5, 0.38, 20.0, 60.0),
+)
 # Ticks between samples of angles and forces: enough for means, cheap in Python.
 SAMPLE_TICKS = 4
 # Accepted ranges (physiology.md), narrowed a little so that the subjects not searched fit too.
@@ -159,15 +166,15 @@ def evaluate(gains: TrackingGains, plan: str = "short") -> tuple[float, list[dic
 
 def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
     """The cost of falls in the `SWITCH_OFF` and `SWITCH_ON` walks, and what each walk did."""
-    jobs = [(n, 0.13, SWITCH_WARMUP_S + hold, 0.58) for n, hold in SWITCH_OFF]
-    jobs += [(n, 0.58, t, p) for n, p, t in SWITCH_ON]
+    jobs = [(n, 0.13, SWITCH_WARMUP_S + hold, 0.58, SWITCH_OFF_AFTER_S) for n, hold in SWITCH_OFF]
+    jobs += [(n, 0.58, t, p, after) for n, p, t, after in SWITCH_ON]
     cost = 0.0
     report = []
-    for number, first, switch_s, second in jobs:
+    for number, first, switch_s, second, after in jobs:
         walker = Walker(
             subject(number), gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION)
         )
-        stages = ((None, SWITCH_WARMUP_S), (first, switch_s), (second, switch_s + SWITCH_AFTER_S))
+        stages = ((None, SWITCH_WARMUP_S), (first, switch_s), (second, switch_s + after))
         for setting, until in stages:
             if walker.fell:
                 break
@@ -176,9 +183,7 @@ def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
             while walker.time < until - 1e-9 and not walker.fell:
                 walker.step(25)
         # Up to the switch as a fraction of its own time, then the window after it.
-        walked = (
-            min(walker.time / switch_s, 1.0) + max(walker.time - switch_s, 0.0) / SWITCH_AFTER_S
-        )
+        walked = min(walker.time / switch_s, 1.0) + max(walker.time - switch_s, 0.0) / after
         if walker.fell:
             cost += 1000.0 * (2.2 - walked)
         report.append(
