@@ -88,12 +88,15 @@ def _gains(changes: list[str]) -> TrackingGains:
     values: dict[str, float] = {}
     for change in changes:
         name, sep, value = change.partition("=")
-        if not sep or name not in names:
+        try:
+            if not sep or name not in names:
+                raise ValueError
+            values[name] = float(value)
+        except ValueError:
             raise SystemExit(
-                f"--gain takes NAME=VALUE with NAME one of {', '.join(sorted(names))} "
+                f"--gain takes NAME=VALUE, a number, with NAME one of {', '.join(sorted(names))} "
                 f"(got {change!r})"
-            )
-        values[name] = float(value)
+            ) from None
     return replace(TrackingGains(), **values)
 
 
