@@ -171,9 +171,7 @@ def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
     cost = 0.0
     report = []
     for number, first, switch_s, second, after in jobs:
-        walker = Walker(
-            subject(number), gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION)
-        )
+        walker = _wearing_the_device(subject(number), gains)
         stages = ((None, SWITCH_WARMUP_S), (first, switch_s), (second, switch_s + after))
         for setting, until in stages:
             if walker.fell:
@@ -199,8 +197,13 @@ def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
     return cost, report
 
 
+def _wearing_the_device(person: Subject, gains: TrackingGains) -> Walker:
+    """Every walk of the search wears the device sized at `ASSIST_FRACTION`, idle until set."""
+    return Walker(person, gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION))
+
+
 def _warmed_up(person: Subject, gains: TrackingGains) -> Walker:
-    walker = Walker(person, gains=gains, exo=ExoConfig(assist_fraction=ASSIST_FRACTION))
+    walker = _wearing_the_device(person, gains)
     while walker.time < WARMUP_S and not walker.fell:
         walker.step(250)
     return walker
