@@ -19,13 +19,15 @@ tracking person's gait; `sim.walker.WalkerConfig.fitted_exo` fits each person's)
 
 * slack: the strap's length is set so that at the OFF pressure the muscle is just slack with the
   ankle at `slack_dorsiflexion_deg` (25 degrees), beyond the walker's largest dorsiflexion in
-  steady gait (16-18 degrees), so a quiet device never brakes the swing or the stance (the
-  start-up's first push-off can swing the ankle further: the device may pull then);
+  steady gait (18-19.5 degrees, `sim.walker.DEVICE_FIT_DEG`), so a quiet device never brakes
+  the swing or the stance (the start-up's first push-off can swing the ankle further: the
+  device may pull then);
 * force: the muscle's section is set so that at the ON pressure, with the ankle at
-  `sizing_dorsiflexion_deg` (15 degrees, the walker's peak late-stance dorsiflexion unassisted),
-  its torque is `assist_fraction` (0.5, the seed's "about 50%") of the body-mass rule
-  `reference_moment_nm_per_kg` x body mass (1.6 N m/kg, the walker's unassisted peak biological
-  ankle moment as `bilo walk` reports it).
+  `sizing_dorsiflexion_deg` (15 degrees, the walker's peak late-stance dorsiflexion unassisted
+  when the device was sized; `sim.walker.DEVICE_FIT_DEG`), its torque is `assist_fraction`
+  (0.5, the seed's "about 50%") of the body-mass rule `reference_moment_nm_per_kg` x body
+  mass (1.6 N m/kg, the walker's unassisted peak biological ankle moment as `bilo walk`
+  reports it).
 """
 
 import math

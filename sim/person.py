@@ -4,14 +4,16 @@
 as functions of the gait phase, the phase of each leg reset at its heel strike. It is a low-gain
 PD law plus feedforward:
 
-* stance ankle: the normative ankle moment as feedforward (the push-off), scaled by a speed
-  term, plus a low-gain PD on the normative ankle angle. The term does not hold the speed at
-  the target: the search (`experiments/gait_search/`) gave its integral a negative gain, so
-  while the walker is slower than 1.2 m/s (always, here) the integral runs to its bound of
-  -0.5, within 10-13 s for subjects 0-7, and stays there, and the feedforward is about 0.6 of
-  the normative moment. With the sign turned the integral runs to +0.5 and the walker
-  shuffles (strides of 0.75 s at 1.03-1.09 m/s, net 13 W/kg; 60 s walks of subjects 0-7,
-  2026-12-15). The walking speed is the one this gait settles at;
+* stance ankle: the normative ankle moment as feedforward (the push-off), plus a low-gain PD on
+  the normative ankle angle. The feedforward is scaled by 1 + c_s * (v_target - v) (v: the
+  stride-averaged speed), so a slower walker pushes harder, and from standstill by an extra
+  `startup_push` that fades out over the first `STARTUP_S`: the gaits found need the full
+  normative push to get going (without it subjects 0-7 fell in the first seconds) but about
+  half of it once walking. This replaced a bounded speed integral whose searched gain had the
+  wrong sign: it ran to its lower bound in 10-13 s for a walker slower than 1.2 m/s (the same
+  half push), but drove a faster one ever faster (1.43 m/s by 60 s), a positive feedback.
+  The speed term holds the speed near, not at, 1.2 m/s (2026-12-15,
+  `experiments/gait_search/README.md`);
 * stance knee: a PD on the normative knee angle, compliant enough (stiffness 3.6 M g L per rad)
   to flex under load at heel strike;
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
@@ -21,8 +23,9 @@ PD law plus feedforward:
   placed further ahead when the body moves faster, the balance reaction of people (Hof 2008,
   Hum Mov Sci 27:112-125, places the foot by the extrapolated centre of mass, about 0.3 rad
   per m/s of a leg's angle). The search left both gains low. Raising either one by hand
-  trades one failure for another (`experiments/switch_robustness/README.md`): losing the
-  device's assistance at once trips fewer subjects, switching it on near p = 0.35 more;
+  traded one failure for another (`experiments/switch_robustness/README.md`); the shipped
+  gains come from a search with such abrupt switches in its cost, and keep their feet in all
+  of them;
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
 
 Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
@@ -71,6 +74,9 @@ DEG = math.pi / 180.0
 REFERENCE_TOE_OFF = 0.62
 # The other leg's heel strike in the normative stride (Winter 1991: at about 50%).
 CONTRA_HEEL_STRIKE = 0.5
+# The push-off's extra feedforward from standstill (`startup_push`) fades to nothing over this
+# time; the searched gaits settle within it (module docstring).
+STARTUP_S = 10.0
 
 
 class Person(Protocol):
@@ -129,26 +135,26 @@ class TrackingGains:
     b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
     """
 
-    torso_kp: float = 1.8407
-    torso_kd: float = 0.1277
-    torso_lean_deg: float = 11.3451
-    swing_hip_kp: float = 1.7778
-    swing_hip_kd: float = 1.5914
-    swing_knee_kp: float = 2.0262
-    swing_knee_kd: float = 0.3905
-    swing_ankle_kp: float = 0.237
-    swing_ankle_kd: float = 0.0139
-    stance_knee_kp: float = 3.6384
-    stance_knee_kd: float = 0.0277
-    stance_ankle_kp: float = 0.4793
-    stance_ankle_kd: float = 0.1172
-    swing_thigh_offset_deg: float = -3.9205
-    push_off: float = 1.1535
-    speed_push_gain: float = 0.2869
-    speed_push_integral: float = -0.3251
-    foot_cd: float = 0.0107
-    foot_cv: float = 0.0601
-    min_swing_s: float = 0.1563
+    torso_kp: float = 2.6493
+    torso_kd: float = 0.1405
+    torso_lean_deg: float = 11.9974
+    swing_hip_kp: float = 1.5863
+    swing_hip_kd: float = 1.499
+    swing_knee_kp: float = 1.8426
+    swing_knee_kd: float = 0.429
+    swing_ankle_kp: float = 0.2301
+    swing_ankle_kd: float = 0.0369
+    stance_knee_kp: float = 2.2581
+    stance_knee_kd: float = 0.0428
+    stance_ankle_kp: float = 0.4764
+    stance_ankle_kd: float = 0.0988
+    swing_thigh_offset_deg: float = -4.6566
+    push_off: float = 0.6349
+    speed_push_gain: float = 0.4612
+    startup_push: float = 0.8264
+    foot_cd: float = 0.0189
+    foot_cv: float = 0.0507
+    min_swing_s: float = 0.1924
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -215,7 +221,7 @@ class TrackingPerson:
         # which lengthens the next stride) that ended in falls after tens of seconds.
         self.stride_time = self.nominal_stride
         self._speed = self.target_speed
-        self._push_integral = 0.0
+        self._start = time
         self._ctrl = [0.0] * 6
         self._kp = [0.0] * 6
         self._kd = [0.0] * 6
@@ -247,6 +253,17 @@ class TrackingPerson:
         return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
             (time - self.last_to[side]) / swing, 0.999
         )
+
+    def push_scale(self, time: float) -> float:
+        """The push-off feedforward's factor on the normative moment at `time`:
+
+            push_off * (1 + speed_push_gain * (v_target - v) + startup_push * max(1 - t / T, 0))
+
+        with v the stride-averaged speed, t the time since `reset` and T = `STARTUP_S`.
+        """
+        g = self.gains
+        startup = g.startup_push * max(1.0 - (time - self._start) / STARTUP_S, 0.0)
+        return g.push_off * (1.0 + g.speed_push_gain * (self.target_speed - self._speed) + startup)
 
     def _heel_strike(self, side: str, time: float) -> None:
         self.last_hs[side] = time
@@ -297,22 +314,11 @@ class TrackingPerson:
             if self.stance[side] and self._unloaded[side] and self.stance[other]:
                 self.stance[side] = False
                 self.last_to[side] = time
-        # Stride-averaged walking speed for the push-off term (first-order, ~1 stride), and its
-        # bounded integral (with the searched gains it sits at its bound: module docstring).
+        # Stride-averaged walking speed for the push-off term (first-order, ~1 stride).
         dt = time - self._last_time
         self._last_time = time
         self._speed += (vx - self._speed) * min(1.0, dt / self.stride_time)
-        self._push_integral = min(
-            max(
-                self._push_integral
-                + g.speed_push_integral * (self.target_speed - self._speed) * dt,
-                -0.5,
-            ),
-            0.5,
-        )
-        push = g.push_off * (
-            1.0 + g.speed_push_gain * (self.target_speed - self._speed) + self._push_integral
-        )
+        push = self.push_scale(time)
         thigh_offset = g.swing_thigh_offset_deg * DEG
         k, b = self._k, self._b
         ctrl, kp, kd = self._ctrl, self._kp, self._kd

@@ -24,6 +24,9 @@ ExoMode = Literal["none", "unpowered", "powered"]
 TICKS_PER_CHUNK = 250
 # One bare burst per this many chunks of walking: 10% more wall time, not counted as the walk's.
 BARE_EVERY_CHUNKS = 10
+# `switch` walks in chunks of 0.2 s (tracking person), so a switch lands within one chunk.
+SWITCH_TICKS = 25
+SWITCH_WARMUP_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -203,3 +206,52 @@ def _advance(
 
 def _finite(value: float) -> float | None:
     return value if value == value else None
+
+
+@dataclass(frozen=True)
+class Switch:
+    """What an abrupt change of the device's onset did to a walk (`switch`).
+
+    Attributes:
+        fell_before: the walker fell before the switch.
+        fell: the walker fell, before or after it.
+        switched_at_s: the walk's time at the switch.
+        fell_s_after: seconds from the switch to a fall after it, else None.
+    """
+
+    fell_before: bool
+    fell: bool
+    switched_at_s: float
+    fell_s_after: float | None
+
+
+def switch(
+    walker: Walker,
+    first: float,
+    hold_s: float,
+    second: float,
+    after_s: float,
+    warmup_s: float = SWITCH_WARMUP_S,
+) -> Switch:
+    """Walk `warmup_s` with the device idle, `hold_s` powered at onset `first`, then `after_s`
+    at onset `second` (an abrupt change of assistance, as an optimizer's step or a valve's fault
+    makes one). `walker` must wear a device; the walk stops at a fall.
+    """
+
+    def walk_until(t: float) -> None:
+        while walker.time < t - 1e-9 and not walker.fell:
+            walker.step(SWITCH_TICKS)
+
+    walk_until(warmup_s)
+    walker.set_device("powered", first)
+    walk_until(warmup_s + hold_s)
+    fell_before = walker.fell
+    switched = walker.time
+    walker.set_device("powered", second)
+    walk_until(switched + after_s)
+    return Switch(
+        fell_before=fell_before,
+        fell=walker.fell,
+        switched_at_s=switched,
+        fell_s_after=walker.time - switched if walker.fell and not fell_before else None,
+    )

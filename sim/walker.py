@@ -46,10 +46,13 @@ MAX_SUBSTEPS = {"tracking": 20, "reflex": 2}
 # The exoskeleton as a lab fits it to the wearer (`ExoConfig`'s sizing and slack angles, deg):
 # its force rule holds at the person's peak stance dorsiflexion, and its strap is slack up to a
 # few degrees beyond the person's largest dorsiflexion in steady gait, so that the unpowered
-# device never brakes the swing. The tracking person dorsiflexes to 15 degrees in late stance
-# and 16-18 at most; the reflex person to 1-2 degrees in stance and 8-11 in swing (the mean of
-# each swing's peak; subjects 0-7, `experiments/reflex_search/README.md`), further in the
-# start-up's first steps: with the strap slack only up to 15 degrees subject 6 fell within 1 s.
+# device never brakes the swing. The tracking person's 15 degrees were its peak late-stance
+# dorsiflexion before the gait was retuned; since then it reaches 18-19.5 (the mean per-stride
+# peak, subjects 0-7, with the gains of 2026-12-14 and 2026-12-15 alike), where the device pulls
+# more than the sizing rule says, and stays inside the strap's slack. The reflex person
+# dorsiflexes to 1-2 degrees in stance and 8-11 in swing (the mean of each swing's peak;
+# subjects 0-7, `experiments/reflex_search/README.md`), further in the start-up's first steps:
+# with the strap slack only up to 15 degrees subject 6 fell within 1 s.
 DEVICE_FIT_DEG = {"tracking": (15.0, 25.0), "reflex": (2.0, 17.0)}
 
 

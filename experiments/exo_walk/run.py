@@ -9,11 +9,8 @@ device, measured in this process in alternating blocks. Writes `results.jsonl` n
 and prints Markdown tables. Usage:
 
     python experiments/exo_walk/run.py [--subjects 0 1 ... 7] [--p 0.3] [--minutes 1] [--out FILE]
-        [--sweep-minutes M]
 
-With `--sweep-minutes M` it also walks every subject for M scored minutes at each onset of the
-issue's grid, p = 0.13, 0.21, ..., 0.53 and 0.58 (`bilo walk --p`), and tabulates falls; those
-rows go to `sweep.jsonl`.
+The hour-long walks at every onset of the issue's grid are `../walk_benchmark/run.py --onsets`.
 
 Peaks are means over strides of each stride's peak. The walker's force plates see a brief toe
 bounce after each push-off (the foot lifts for about 50 ms and lands on its toe again, see
@@ -31,12 +28,10 @@ from pathlib import Path
 from sim.exo import ExoConfig
 from sim.gait import Stride
 from sim.subjects import subject
-from sim.walk import WalkConfig, walk
 from sim.walker import Walker
 
 HERE = Path(__file__).resolve().parent
 WARMUP_S = 20.0
-SWEEP_ONSETS = (0.13, 0.21, 0.29, 0.37, 0.45, 0.53, 0.58)
 
 
 def _peaks(strides: list[Stride], mass: float) -> dict[str, float | None]:
@@ -163,29 +158,12 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def sweep_table(rows: list[dict]) -> str:
-    onsets = sorted({r["p"] for r in rows})
-    lines = [
-        "| subject | " + " | ".join(f"p = {p:.2f}" for p in onsets) + " |",
-        "|" + " --- |" * (len(onsets) + 1),
-    ]
-    for number in sorted({r["subject"] for r in rows}):
-        cells = []
-        for p in onsets:
-            (row,) = [r for r in rows if r["subject"] == number and r["p"] == p]
-            fell = f"FELL at {row['fell_at_s']:.1f} s" if row["fell"] else "walks"
-            cells.append(f"{fell}, {_fmt(row['exo_peak_torque_nm_per_kg'])}")
-        lines.append(f"| {number} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--subjects", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--p", type=float, default=0.3)
     parser.add_argument("--minutes", type=float, default=1.0)
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
-    parser.add_argument("--sweep-minutes", type=float, default=None)
     args = parser.parse_args()
     rows = []
     with args.out.open("w") as out:
@@ -204,18 +182,6 @@ def main() -> None:
         f"device {timing['steps_per_s_with']:.0f} steps/s: "
         f"wall time x{timing['wall_time_ratio']:.3f}"
     )
-    if args.sweep_minutes is not None:
-        sweep = []
-        with (args.out.parent / "sweep.jsonl").open("w") as out:
-            for number in args.subjects:
-                for p in SWEEP_ONSETS:
-                    config = WalkConfig(number, "powered", p, args.sweep_minutes)
-                    row = walk(config)
-                    sweep.append(row)
-                    out.write(json.dumps(row) + "\n")
-                    out.flush()
-        print()
-        print(sweep_table(sweep))
 
 
 if __name__ == "__main__":

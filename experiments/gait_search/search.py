@@ -38,6 +38,7 @@ from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.person import DEG, PHASE_BINS, TrackingGains
 from sim.subjects import Subject, subject
+from sim.walk import SWITCH_WARMUP_S, switch
 from sim.walker import Walker
 
 HERE = Path(__file__).resolve().parent
@@ -50,11 +51,11 @@ PLANS = {
 }
 WARMUP_S = 12.0
 ASSIST_FRACTION = 0.5
-# Abrupt changes of assistance (`--switches`), walked as `../switch_robustness/run.py` walks them
-# (20 s with the device idle first): the assistance lost, 0.13 to 0.58 after (subject, hold s),
-# scored on the 15 s after the switch, and switched on, from 0.58 (idle) to (subject, onset) at
-# (switch time s), scored on the (s) after it (subject 5 fell 59 s after, README.md).
-SWITCH_WARMUP_S = 20.0
+# Abrupt changes of assistance (`--switches`), walked by `sim.walk.switch` as
+# `../switch_robustness/run.py` walks them (20 s with the device idle first): the assistance
+# lost, 0.13 to 0.58 after (subject, hold s), scored on the 15 s after the switch, and switched
+# on, from 0.58 (idle) to (subject, onset) at (switch time s), scored on the (s) after it
+# (subject 5 fell 59 s after, README.md).
 SWITCH_OFF_AFTER_S = 15.0
 SWITCH_OFF = ((6, 140.0), (6, 200.0), (6, 300.0), (7, 300.0))
 SWITCH_ON = (
@@ -64,6 +65,7 @@ SWITCH_ON = (
     (6, 0.355, 20.0, 15.0),
     (5, 0.37, 20.3, 60.0),
     (5, 0.38, 20.0, 60.0),
+    (3, 0.38, 20.0, 15.0),
 )
 # Ticks between samples of angles and forces: enough for means, cheap in Python.
 SAMPLE_TICKS = 4
@@ -166,23 +168,17 @@ def evaluate(gains: TrackingGains, plan: str = "short") -> tuple[float, list[dic
 
 def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
     """The cost of falls in the `SWITCH_OFF` and `SWITCH_ON` walks, and what each walk did."""
-    jobs = [(n, 0.13, SWITCH_WARMUP_S + hold, 0.58, SWITCH_OFF_AFTER_S) for n, hold in SWITCH_OFF]
-    jobs += [(n, 0.58, t, p, after) for n, p, t, after in SWITCH_ON]
+    jobs = [(n, 0.13, hold, 0.58, SWITCH_OFF_AFTER_S) for n, hold in SWITCH_OFF]
+    jobs += [(n, 0.58, t - SWITCH_WARMUP_S, p, after) for n, p, t, after in SWITCH_ON]
     cost = 0.0
     report = []
-    for number, first, switch_s, second, after in jobs:
+    for number, first, hold, second, after in jobs:
         walker = _wearing_the_device(subject(number), gains)
-        stages = ((None, SWITCH_WARMUP_S), (first, switch_s), (second, switch_s + after))
-        for setting, until in stages:
-            if walker.fell:
-                break
-            if setting is not None:
-                walker.set_device("powered", setting)
-            while walker.time < until - 1e-9 and not walker.fell:
-                walker.step(25)
+        outcome = switch(walker, first, hold, second, after, SWITCH_WARMUP_S)
         # Up to the switch as a fraction of its own time, then the window after it.
+        switch_s = SWITCH_WARMUP_S + hold
         walked = min(walker.time / switch_s, 1.0) + max(walker.time - switch_s, 0.0) / after
-        if walker.fell:
+        if outcome.fell:
             cost += 1000.0 * (2.2 - walked)
         report.append(
             {
@@ -190,7 +186,7 @@ def switches(gains: TrackingGains) -> tuple[float, list[dict]]:
                 "from": first,
                 "to": second,
                 "switch_s": switch_s,
-                "fell": walker.fell,
+                "fell": outcome.fell,
                 "time": walker.time,
             }
         )

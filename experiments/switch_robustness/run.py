@@ -23,10 +23,8 @@ from typing import Any
 
 from sim.person import TrackingGains
 from sim.subjects import subject
+from sim.walk import switch
 from sim.walker import Walker, WalkerConfig
-
-WARMUP_S = 20.0
-TICKS = 25
 
 
 def jump(
@@ -36,27 +34,16 @@ def jump(
     person, number, hold, first, second, after, gains = job
     config = WalkerConfig(person=person)
     walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
-
-    def walk_until(t: float) -> None:
-        while walker.time < t - 1e-9 and not walker.fell:
-            walker.step(TICKS)
-
-    walk_until(WARMUP_S)
-    walker.set_device("powered", first)
-    walk_until(WARMUP_S + hold)
-    fell_before = walker.fell
-    switched = walker.time
-    walker.set_device("powered", second)
-    walk_until(switched + after)
+    outcome = switch(walker, first, hold, second, after)
     return {
         "person": person,
         "subject": number,
         "from": first,
         "to": second,
         "hold_s": hold,
-        "fell_before_jump": fell_before,
-        "fell": walker.fell,
-        "fell_s_after_jump": walker.time - switched if walker.fell and not fell_before else None,
+        "fell_before_jump": outcome.fell_before,
+        "fell": outcome.fell,
+        "fell_s_after_jump": outcome.fell_s_after,
         "gains": None if gains is None else asdict(gains),
     }
 

@@ -10,6 +10,7 @@ from bilo.errors import ConfigError
 from sim.exo import ExoConfig
 from sim.forceplate import GaitEvent
 from sim.subjects import subject
+from sim.walk import switch
 from sim.walker import DEVICE_FIT_DEG, Walker, WalkerConfig
 
 TICK_S = 0.008  # 4 physics steps of 2 ms
@@ -191,42 +192,22 @@ def test_the_device_is_fitted_to_each_persons_gait() -> None:
     assert fitted.assist_fraction == 0.3
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met yet: after minutes at p = 0.13 the tracking person's adapted ankle "
-    "feedforward leaves subjects 6 and 7 a weak push-off for a stride or two when the device "
-    "stops pulling, and they have almost no balance reaction to it "
-    "(experiments/switch_robustness/README.md)",
-)
+# The cases that fell with the gains shipped before 2026-12-15 (experiments/switch_robustness).
 def test_losing_the_assistance_at_once_does_not_trip_the_walker() -> None:
+    # Minutes at the most assisted onset, then at once none: the person's adapted feedforward
+    # leaves it a weak push-off for a stride or two.
     config = WalkerConfig()
     walker = Walker(subject(6), config, exo=config.fitted_exo())
-    walker.set_device("powered", 0.13)
-    while walker.time < 220.0 and not walker.fell:
-        walker.step(25)
-    assert not walker.fell
-    walker.set_device("powered", 0.58)
-    while walker.time < 240.0 and not walker.fell:
-        walker.step(25)
-    assert not walker.fell
+    outcome = switch(walker, 0.13, 200.0, 0.58, 20.0)
+    assert not outcome.fell
+    assert outcome.switched_at_s == pytest.approx(220.0, abs=0.2)
+    assert walker.time == pytest.approx(240.0, abs=0.2)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met yet: switching the assistance on near p = 0.35 trips a few walks (subject 4 "
-    "at 0.365, 1 of 144 switches at 0.33-0.38; experiments/switch_robustness/README.md)",
-)
 def test_switching_the_assistance_on_mid_stance_does_not_trip_the_walker() -> None:
+    # From 0.58, where the device never pulls, on at 0.365 0.3 s later.
     config = WalkerConfig()
     walker = Walker(subject(4), config, exo=config.fitted_exo())
-    # The switch experiment's walk: 20 s with the device idle, 0.3 s powered at 0.58, where it
-    # never pulls, then on at 0.365.
-    while walker.time < 20.0 - 1e-9:
-        walker.step(25)
-    walker.set_device("powered", 0.58)
-    while walker.time < 20.3 - 1e-9:
-        walker.step(25)
-    walker.set_device("powered", 0.365)
-    while walker.time < 80.0 and not walker.fell:
-        walker.step(25)
-    assert not walker.fell
+    outcome = switch(walker, 0.58, 0.3, 0.365, 60.0)
+    assert not outcome.fell
+    assert walker.time >= 80.0

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from sim.forceplate import GaitEvent
-from sim.person import CONTRA_HEEL_STRIKE, REFERENCE_TOE_OFF, TrackingPerson
+from sim.person import (
+    CONTRA_HEEL_STRIKE,
+    REFERENCE_TOE_OFF,
+    STARTUP_S,
+    TrackingGains,
+    TrackingPerson,
+)
 
 
 def _person() -> TrackingPerson:
@@ -74,3 +80,27 @@ def test_loaded_stance_foot_does_not_swing() -> None:
     # A toe-brushing blip (toe off, then heel strike again) leaves the leg loaded and in stance.
     _tick(person, 0.70, [GaitEvent(0.69, "r", "toe_off"), GaitEvent(0.70, "r", "heel_strike")])
     assert person.stance["r"]
+
+
+def test_push_off_scales_with_the_speed_error_and_a_fading_startup() -> None:
+    gains = TrackingGains(push_off=0.6, speed_push_gain=0.5, startup_push=1.0)
+    person = TrackingPerson(
+        mass_kg=72.0,
+        thigh_m=0.44,
+        shank_m=0.44,
+        leg_length_m=0.95,
+        stride_time_s=1.1,
+        adapt_strides=20.0,
+        gains=gains,
+    )
+    person.reset(2.0)
+    # At the target speed only the start-up adds: all of it at reset, half of it 5 s later.
+    assert person.push_scale(2.0) == pytest.approx(1.2)
+    assert person.push_scale(2.0 + 0.5 * STARTUP_S) == pytest.approx(0.9)
+    assert person.push_scale(2.0 + STARTUP_S) == pytest.approx(0.6)
+    assert person.push_scale(100.0) == pytest.approx(0.6)
+    # 0.2 m/s slower than the target pushes 10% harder; faster, less.
+    person._speed = person.target_speed - 0.2
+    assert person.push_scale(100.0) == pytest.approx(0.66)
+    person._speed = person.target_speed + 0.2
+    assert person.push_scale(100.0) == pytest.approx(0.54)

@@ -63,21 +63,10 @@ def test_short_walk_speed_and_stride_time_are_human(minute_walk: dict) -> None:
     assert 0.95 <= minute_walk["stride_time_s"] <= 1.25
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met yet: toe off at 0.556-0.565 of the stride for subjects 0-7 (60-min benchmark)",
-)
 def test_short_walk_toe_off_is_human(minute_walk: dict) -> None:
     assert 0.58 <= minute_walk["toe_off_fraction"] <= 0.68
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "not met yet: peak ankle moment 1.72-2.00 N m/kg (above 1.8 for subjects 0, 1, 3, 4, 5), "
-        "ankle power 3.0-5.5 W/kg (above 4.5 for subject 0)"
-    ),
-)
 def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
     assert 1.2 <= minute_walk["peak_ankle_moment_nm_per_kg"] <= 1.8
     assert 2.0 <= minute_walk["peak_ankle_power_w_per_kg"] <= 4.5
@@ -85,7 +74,7 @@ def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: net metabolic power 7.4-8.0 W/kg for subjects 0-7 (60-min benchmark)",
+    reason="not met yet: net metabolic power 6.9-7.4 W/kg for subjects 0-7 (60-min benchmark)",
 )
 def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
@@ -104,22 +93,22 @@ def unpowered_walk() -> dict:
 
 def test_unpowered_device_walks_and_never_pulls(unpowered_walk: dict) -> None:
     assert not unpowered_walk["fell"]
-    assert 1.0 <= unpowered_walk["speed_mps"] <= 1.25
+    assert 1.15 <= unpowered_walk["speed_mps"] <= 1.25
     assert unpowered_walk["exo_peak_torque_nm_per_kg"] == 0.0
 
 
-# Onsets 0.10 and 0.45: the valve's window runs from p to the force plates' toe off (about 0.56
-# of the stride with the retuned gait), so from about 0.5 on the device never switches on.
+# Onsets 0.10 and 0.45: the valve's window runs from p to the force plates' toe off (0.56-0.58
+# of the stride when powered), so from about 0.5 on the device never pulls.
 @pytest.mark.parametrize("p", [0.10, 0.45])
 def test_walker_keeps_walking_with_the_powered_device(unpowered_walk: dict, p: float) -> None:
     assisted = walk(WalkConfig(subject=1, exo="powered", p=p, minutes=0.5))
     assert not assisted["fell"]
-    # Early onsets slow the walker (subjects 0-7 at p = 0.13: 0.98-1.16 m/s for 1.09-1.16
-    # unpowered, experiments/exo_walk); it keeps walking, a little slower than people would.
-    assert 0.95 <= assisted["speed_mps"] <= 1.25
+    # The person keeps its speed: subjects 0-7 at p = 0.13 walk 1.16-1.23 m/s for 1.16-1.24
+    # unpowered (experiments/walk_benchmark).
+    assert 1.1 <= assisted["speed_mps"] <= 1.25
     if p < 0.3:
         # A long ON window: the pressure is full through late-stance dorsiflexion, and the
-        # person's own peak moment drops (by 36-46% at p = 0.3 for subjects 0-7).
+        # person's own peak moment drops (by 36-43% at p = 0.3 for subjects 0-7).
         assert 0.7 <= assisted["exo_peak_torque_nm_per_kg"] <= 1.0
         assert (
             assisted["peak_ankle_moment_nm_per_kg"]
