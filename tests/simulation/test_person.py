@@ -13,7 +13,7 @@ from sim.person import (
 )
 
 
-def _person() -> TrackingPerson:
+def _person(gains: TrackingGains | None = None) -> TrackingPerson:
     return TrackingPerson(
         mass_kg=72.0,
         thigh_m=0.44,
@@ -21,6 +21,7 @@ def _person() -> TrackingPerson:
         leg_length_m=0.95,
         stride_time_s=1.1,
         adapt_strides=20.0,
+        gains=gains,
     )
 
 
@@ -83,16 +84,7 @@ def test_loaded_stance_foot_does_not_swing() -> None:
 
 
 def test_push_off_scales_with_the_speed_error_and_a_fading_startup() -> None:
-    gains = TrackingGains(push_off=0.6, speed_push_gain=0.5, startup_push=1.0)
-    person = TrackingPerson(
-        mass_kg=72.0,
-        thigh_m=0.44,
-        shank_m=0.44,
-        leg_length_m=0.95,
-        stride_time_s=1.1,
-        adapt_strides=20.0,
-        gains=gains,
-    )
+    person = _person(TrackingGains(push_off=0.6, speed_push_gain=0.5, startup_push=1.0))
     person.reset(2.0)
     # At the target speed only the start-up adds: all of it at reset, half of it 5 s later.
     assert person.push_scale(2.0) == pytest.approx(1.2)
