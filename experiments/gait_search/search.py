@@ -1,10 +1,10 @@
 """CMA-ES search of the tracking person's shared gains (issue 3): human-like and robust to assist.
 
-One process (the machine is shared). Each candidate walks a few subjects, each wearing the
-pneumatic exoskeleton (`sim.exo`, sized at 50% of the reference moment): per walk an unpowered
-warm-up, then an unpowered scored window, and walks from the same start powered at two onsets
-per subject. (The shipped gains were found before the physical device existed, with an ideal
-ankle torque at 50% of the warm-up's peak moment in its place: see README.md.) The cost adds
+Each candidate walks a few subjects, each wearing the pneumatic exoskeleton (`sim.exo`, sized
+at 50% of the reference moment): per walk an unpowered warm-up, then an unpowered scored window,
+and walks from the same start powered at two onsets per subject. (The first gains were found
+before the physical device existed, with an ideal ankle torque in its place; the shipped ones
+come from three later stages with the device and `--switches`: see README.md.) The cost adds
 squared distances outside the accepted ranges of `physiology.md`, an angle-tracking penalty
 (without it the search finds a crouch, issue 3), penalties for flight phases, short double
 support, landing impacts and irregular strides, and heavy penalties for falls, unassisted or
@@ -16,7 +16,7 @@ assisted. Usage:
 
 `--switches` adds the abrupt changes of assistance of `../switch_robustness/` to the cost (the
 assistance lost after minutes at p = 0.13, and switched on in mid-stance), the cases that fell
-with the shipped gains or with a raised foot-placement gain; `--workers` evaluates that many
+with earlier gains or with a raised foot-placement gain; `--workers` evaluates that many
 candidates at a time.
 
 The search is reproducible for a seed (CMA-ES draws from its own seeded generator and the walks
