@@ -80,6 +80,22 @@ def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
 
 
+def test_walking_speed_does_not_drift() -> None:
+    # A push-off that rises with speed above the target is a positive feedback: an earlier
+    # controller drove walkers from 1.2 to 1.3-1.4 m/s within a minute (sim/person.py). Subject
+    # 5, the fastest of 0-7, keeps its speed minute after minute.
+    walker = Walker(subject(5))
+    x = []
+    for t in (20.0, 80.0, 140.0, 200.0):
+        while walker.time < t - 1e-9:
+            walker.step(250)
+        x.append(float(walker.data.qpos[0]))
+    assert not walker.fell
+    speeds = np.diff(x) / 60.0
+    assert np.all((speeds >= 1.15) & (speeds <= 1.25))
+    assert np.ptp(speeds) < 0.01
+
+
 def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
     share = minute_walk["late_stance_positive_work_share"]
     assert share["ankle"] > max(share["hip"], share["knee"])
