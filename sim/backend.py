@@ -43,6 +43,7 @@ from bilo.errors import ConfigError, RunError
 from bilo.parameters import check_setting, require_parameters
 from sim import landscape
 from sim.landscape import Landscape, LandscapeConfig
+from sim.provenance import default_cache_dir
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
 from sim.subjects import subject as draw_subject
@@ -207,7 +208,7 @@ def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:
             "cached under %s",
             subject.number,
             walks.person,
-            landscape.default_cache_dir(),
+            default_cache_dir(),
         )
     return landscape.load(subject, walks)
 
@@ -226,7 +227,7 @@ def truth_of(
             "cached under %s",
             subject.number,
             walks.person,
-            landscape.default_cache_dir(),
+            default_cache_dir(),
         )
     return landscape.load_surface(subject, config).truth()
 

@@ -1,11 +1,15 @@
-"""`bilo walk`: walk a simulated subject at a fixed device setting (an entry point of bilo)."""
+"""The simulation's commands of bilo (entry points): `bilo walk` walks a simulated subject at a
+fixed device setting; `bilo calibrate` fits a subject's gait gains (`sim.calibrate`)."""
 
 import argparse
+import time
 
 from bilo.command import Command, Result
 from bilo.commands.common import add_rerun
 from bilo.progress import Progress
+from sim import calibration
 from sim.body import build_model
+from sim.calibrate import ACCEPTED, CALIBRATED, TARGETS, CalibrationConfig, calibrate
 from sim.recording import WalkRecorder
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
@@ -117,4 +121,104 @@ WALK = Command(
     add_arguments=_add_arguments,
     execute=_execute,
     summarize=_summarize,
+)
+
+
+def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--subject", type=int, default=0, help="subject number (default 0)")
+    parser.add_argument(
+        "--evaluations",
+        type=int,
+        default=CalibrationConfig.evaluations,
+        help=f"candidates walked at most (default {CalibrationConfig.evaluations})",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="walks at a time, in processes (default 2)"
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="search again even where a calibration under the present code is shipped or cached",
+    )
+
+
+def _execute_calibrate(args: argparse.Namespace, progress: Progress) -> Result:
+    config = CalibrationConfig(evaluations=args.evaluations, workers=args.workers, seed=args.seed)
+    begin = time.perf_counter()
+    found = None if args.force else calibration.find(args.subject)
+    source = "computed"
+    path = None
+    if found is None:
+        found = calibrate(args.subject, config, progress)
+        path = str(calibration.store(found))
+    else:
+        source = "shipped" if calibration.shipped(args.subject) is not None else "cached"
+    return {
+        **found.to_json(),
+        "source": source,
+        "path": path,
+        "targets": {name: [low, high] for name, (low, high, _) in TARGETS.items()},
+        "accepted": {name: list(bounds) for name, bounds in ACCEPTED.items()},
+        "outside_targets": _outside(found.figures, {n: t[:2] for n, t in TARGETS.items()}),
+        "outside_accepted": _outside(found.figures, ACCEPTED),
+        "wall_s": time.perf_counter() - begin,
+    }
+
+
+def _outside(figures: dict[str, float], ranges: dict[str, tuple[float, float]]) -> list[str]:
+    """The figures not inside their range (a missing figure is not inside)."""
+    return [
+        name
+        for name, (low, high) in ranges.items()
+        if not low <= figures.get(name, float("nan")) <= high
+    ]
+
+
+def _ranges_line(outside: list[str], what: str) -> str:
+    if not outside:
+        return f"every figure within its {what}"
+    return f"OUTSIDE its {what}: " + ", ".join(outside)
+
+
+def _summarize_calibrate(result: Result) -> str:
+    figures = result["figures"]
+
+    def fig(name: str, digits: int) -> str:
+        value = figures.get(name)
+        return "n/a" if value is None else f"{value:.{digits}f}"
+
+    changed = [
+        f"{name} x{result['factors'][name]:.3f}"
+        for name in CALIBRATED
+        if abs(result["factors"][name] - 1.0) > 5e-4
+    ]
+    where = {"shipped": "shipped with the package", "cached": "cached"}.get(
+        result["source"], f"computed in {result['wall_s']:.0f} s, cached at {result['path']}"
+    )
+    return "\n".join(
+        [
+            f"subject {result['subject']}: calibration {where} (key {result['key']})",
+            "  gains: "
+            + (", ".join(changed) if changed else "the shared gains (they meet every target)"),
+            f"  cost {result['start_cost']:.2f} on the shared gains -> {result['cost']:.2f} "
+            f"after {result['evaluations']} candidates",
+            "  "
+            + _ranges_line(result["outside_targets"], "target")
+            + "; "
+            + _ranges_line(result["outside_accepted"], "accepted range"),
+            f"  unassisted: speed {fig('speed_mps', 3)} m/s, stride {fig('stride_time_s', 3)} s, "
+            f"toe off {fig('toe_off_fraction', 4)}, ankle moment "
+            f"{fig('peak_ankle_moment_nm_per_kg', 2)} N m/kg, power "
+            f"{fig('peak_ankle_power_w_per_kg', 2)} W/kg, net {fig('metabolic_net_w_per_kg', 2)} "
+            "W/kg",
+        ]
+    )
+
+
+CALIBRATE = Command(
+    name="calibrate",
+    help="fit a simulated subject's gait gains to the accepted ranges (tracking person)",
+    add_arguments=_add_calibrate_arguments,
+    execute=_execute_calibrate,
+    summarize=_summarize_calibrate,
 )

@@ -32,9 +32,9 @@ The measured points are smoothed (`sim.smoothing.SmoothCost`, a smoothing spline
 own joint work changes with the device's timing.
 
 Computed landscapes are cached by subject and by a key of everything that shapes them (the sim
-sources, the model files, MuJoCo's version and the `LandscapeConfig`), so any change to the
-physics computes them anew; the landscapes shipped in the package are used when their key
-matches.
+sources, the model files, MuJoCo's version, the `LandscapeConfig` and, for a subject with a
+calibration of its own, the gains it walks with), so any change to the physics computes them
+anew; the landscapes shipped in the package are used when their key matches.
 
 Two parameters (`Surface`): the onset and the actuation end (`bilo.parameters`) on a coarser
 grid of both, each point a walk as above. Points whose end is at or before the onset are not
@@ -46,13 +46,11 @@ walker is deterministic), and its cost is the unpowered cost. The surface is smo
 import hashlib
 import json
 import math
-import os
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import mujoco
 import numpy as np
 
 from bilo import records
@@ -63,27 +61,16 @@ from bilo.parameters import END, ONSET
 from bilo.progress import Progress
 from bilo.sensor import FloatArray
 from bilo.validation import check_int, check_range
+from sim import calibration
 from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.metabolics import MetabolicConfig
+from sim.person import TrackingGains
+from sim.provenance import default_cache_dir, physics_digest
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import Subject
 from sim.walker import PersonKind, Walker, WalkerConfig
 
-# Sources that do not shape a landscape: editing them must not invalidate the caches.
-_NOT_PHYSICS = frozenset(
-    {
-        "__init__.py",
-        "backend.py",
-        "commands.py",
-        "eventcheck.py",
-        "gym_env.py",
-        "recording.py",
-        "smoothing.py",
-        "surrogate.py",
-        "walk.py",
-    }
-)
 SHIPPED = "landscapes"
 TICKS_PER_CHUNK = 250
 #: Walks of a point after a fall, each switching the device on RETRY_SHIFT_S later.
@@ -297,28 +284,20 @@ Measured = Landscape | Surface
 Config = LandscapeConfig | SurfaceConfig
 
 
-def code_key(config: Config) -> str:
-    """A digest of everything that shapes a landscape: sources, models, MuJoCo, the config."""
+def code_key(config: Config, subject: int | None = None) -> str:
+    """A digest of everything that shapes a landscape: sources, models, MuJoCo, the config, and
+    for a subject of the tracking person with a calibration of its own (`sim.calibration`), the
+    gains it walks with; a subject on the shared gains (or `subject` None) gets the shared key."""
     digest = hashlib.sha256()
-    package = resources.files("sim")
-    for entry in sorted(package.iterdir(), key=lambda e: e.name):
-        if entry.name.endswith(".py") and entry.name not in _NOT_PHYSICS:
-            digest.update(entry.name.encode() + b"\0" + entry.read_bytes())
-    for entry in sorted(resources.files("sim.models").iterdir(), key=lambda e: e.name):
-        if entry.name.endswith(".xml"):
-            digest.update(entry.name.encode() + b"\0" + entry.read_bytes())
-    digest.update(mujoco.__version__.encode())
+    physics_digest(digest)
     digest.update(type(config).__name__.encode())
     digest.update(json.dumps(asdict(config), sort_keys=True).encode())
+    walks = config.walks if isinstance(config, SurfaceConfig) else config
+    if subject is not None and walks.person == "tracking":
+        gains = calibration.gains_for(subject)
+        if gains != TrackingGains():
+            digest.update(json.dumps(asdict(gains), sort_keys=True).encode())
     return digest.hexdigest()[:16]
-
-
-def default_cache_dir() -> Path:
-    """``$BILO_CACHE_DIR``, else ``$XDG_CACHE_HOME/bilo``, else ``~/.cache/bilo``."""
-    if "BILO_CACHE_DIR" in os.environ:
-        return Path(os.environ["BILO_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "bilo"
 
 
 def file_name(subject: int, config: Config) -> str:
@@ -362,7 +341,7 @@ def find(
 ) -> Measured | None:
     """The subject's landscape if shipped or cached under the present code, else None."""
     config = config or LandscapeConfig()
-    key = code_key(config)
+    key = code_key(config, subject)
     found = shipped(subject, key, config)
     if found is not None:
         return found
@@ -400,7 +379,7 @@ def _load(
     found = find(subject.number, config, cache_dir)
     if found is not None:
         return found
-    key = code_key(config)
+    key = code_key(config, subject.number)
     measured: Measured
     if isinstance(config, SurfaceConfig):
         measured = compute_surface(subject, config, key, progress)
@@ -433,7 +412,7 @@ def compute(
         progress.finish()
     return Landscape(
         subject=subject.number,
-        key=key or code_key(config),
+        key=key or code_key(config, subject.number),
         p=tuple(float(p) for p in grid),
         net_w_per_kg=tuple(point.net for point in points),
         sem_w_per_kg=tuple(point.sem for point in points),
@@ -479,7 +458,7 @@ def compute_surface(
 
     return Surface(
         subject=subject.number,
-        key=key or code_key(config),
+        key=key or code_key(config, subject.number),
         onset=tuple(float(p) for p in onsets),
         end=tuple(float(e) for e in ends),
         net_w_per_kg=table(0),

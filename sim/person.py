@@ -34,8 +34,9 @@ leg is in stance, so a toe off just before the other heel strike waits for it. W
 heel lands early, the stance leg's references go on from the normative phase of that event
 (`CONTRA_HEEL_STRIKE`), so that its push-off falls in double support.
 
-The gains are shared by all subjects (dimensionless); `experiments/gait_search/` holds the
-CMA-ES search that set them, with assisted walks in its cost.
+The gains are dimensionless and shared by all subjects; `experiments/gait_search/` holds the
+CMA-ES search that set them, with assisted walks in its cost. A subject may walk with a few of
+them calibrated to its own gait (`sim.calibration`, `bilo calibrate`).
 
 The person responds to an exoskeleton in two ways. At once, its ankle feedforward drops by a
 fraction `reflex_unloading` of the device's present torque (force feedback from the unloaded

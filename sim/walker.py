@@ -19,7 +19,7 @@ import numpy as np
 
 from bilo.errors import ConfigError
 from bilo.validation import check_int, check_range
-from sim import reference
+from sim import calibration, reference
 from sim.body import SIDES, add_exoskeleton, build_spec
 from sim.exo import DeviceMode, ExoConfig, Exoskeleton
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
@@ -135,6 +135,7 @@ class Walker:
         elif isinstance(gains, ReflexGains) or (gains is None and reflex):
             self.person = ReflexPerson(body.mass_kg, body.height_m, stride, self.tick_s, gains)
         else:
+            # Subject N walks with its calibration where it has one (`sim.calibration`).
             self.person = TrackingPerson(
                 body.mass_kg,
                 body.thigh_length,
@@ -142,7 +143,7 @@ class Walker:
                 body.leg_length,
                 stride,
                 subject.adapt_strides,
-                gains,
+                gains if gains is not None else calibration.gains_for(subject.number),
             )
         # The device's controller sees the same force-plate events as the gait recorder.
         self.device = (

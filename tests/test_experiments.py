@@ -48,6 +48,13 @@ def test_switch_robustness(tmp_path: Path) -> None:
     assert len(rows.read_text().splitlines()) == 2
 
 
+def test_calibration_ship(tmp_path: Path) -> None:
+    args = ["--subjects", "1", "--evaluations", "1", "--workers", "1", "--table"]
+    out = _run("calibration/ship.py", *args, "--out", str(tmp_path))
+    assert "subject 0: cost" in out and "| 0 |" in out
+    assert (tmp_path / "subject-0000.json").is_file()
+
+
 def test_walk_benchmark(tmp_path: Path) -> None:
     rows = tmp_path / "walks.jsonl"
     args = ["--minutes", "0.1", "--subjects", "0", "--onsets", "0.3", "--events-minutes", "0"]

@@ -47,7 +47,7 @@ def test_entry_points_name_modules_that_exist():
 
 
 @pytest.mark.slow
-def test_the_wheel_holds_the_code_the_models_and_the_shipped_landscapes(tmp_path: Path) -> None:
+def test_the_wheel_holds_the_code_the_models_and_the_shipped_data(tmp_path: Path) -> None:
     """Build the wheel from a copy of the sources (an in-tree build reuses `build/`, whose stale
     files could hide a missing one) and look inside."""
     source = tmp_path / "source"
@@ -68,3 +68,8 @@ def test_the_wheel_holds_the_code_the_models_and_the_shipped_landscapes(tmp_path
     shipped = {f"sim/landscapes/{p.name}" for p in (ROOT / "sim" / "landscapes").glob("*.json")}
     assert len(shipped) > 100
     assert shipped == {n for n in names if n.startswith("sim/landscapes/")}
+    calibrations = {
+        f"sim/calibrations/{p.name}" for p in (ROOT / "sim" / "calibrations").glob("*.json")
+    }
+    assert len(calibrations) == 16
+    assert calibrations == {n for n in names if n.startswith("sim/calibrations/")}

@@ -10,7 +10,9 @@ the shipped file bit for bit, and only if all agree writes the new key into ever
 
 The simulation is deterministic, so a change that alters the physics of any subject shows in
 these; where one differs, nothing is written and the landscapes must be shipped again
-(`ship.py`).
+(`ship.py`). Subjects walking with gains of their own (`sim.calibration`) are left to
+``ship.py --only``: their key holds their gains, and the subjects checked here must not be among
+them.
 """
 
 import argparse
@@ -58,15 +60,24 @@ def main() -> int:
                 print(f"{path.name}: differs from a fresh measurement; ship again", file=sys.stderr)
                 return 1
             print(f"{path.name}: identical to a fresh measurement")
+    stale = set()
     for config in configs:
-        key = landscape.code_key(config)
-        files = shipped_files(config)
-        for path in files:
+        shared = landscape.code_key(config)
+        done = 0
+        for path in shipped_files(config):
             data = json.loads(path.read_text())
-            data["key"] = key
+            # A subject with gains of its own walks another person: measure it anew (ship.py).
+            if landscape.code_key(config, data["subject"]) != shared:
+                stale.add(data["subject"])
+                continue
+            data["key"] = shared
             records.write_json(path, data)
+            done += 1
         kind = landscape.file_name(0, config).removesuffix("-0000.json")
-        print(f"{len(files)} {kind} files now carry key {key}")
+        print(f"{done} {kind} files now carry key {shared}")
+    if stale:
+        subjects = " ".join(str(n) for n in sorted(stale))
+        print(f"calibrated subjects, not re-keyed: ship.py --only {subjects}", file=sys.stderr)
     return 0
 
 

@@ -5,6 +5,7 @@ Run after any change to the physics (tests/simulation/test_landscape.py says whe
     python experiments/landscapes/ship.py                 # 50 onset landscapes, 50 surfaces
     python experiments/landscapes/ship.py --subjects 8 --surfaces 0 --table
     python experiments/landscapes/ship.py --person reflex --subjects 16 --surfaces 16  # reflex-*
+    python experiments/landscapes/ship.py --only 2 6      # just these subjects' two files
 
 `--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
 (onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`); `--table`
@@ -76,12 +77,13 @@ def shipped_files(config: Config) -> list[Path]:
     return sorted(PACKAGE_DIR.glob(landscape.file_name(0, config).replace("0000", "*")))
 
 
-def ship(found: list[Measured], config: Config) -> None:
-    for old in shipped_files(config):
-        old.unlink()
-    key = landscape.code_key(config)
+def ship(found: list[Measured], config: Config, replace_all: bool = True) -> None:
+    """Write `found` into the package; with `replace_all`, remove the other subjects' files."""
+    if replace_all:
+        for old in shipped_files(config):
+            old.unlink()
     for item in found:
-        assert item.key == key
+        assert item.key == landscape.code_key(config, item.subject)
         records.write_json(PACKAGE_DIR / landscape.file_name(item.subject, config), item.to_json())
 
 
@@ -91,6 +93,13 @@ def main() -> None:
     parser.add_argument("--surfaces", type=int, default=50)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
+    parser.add_argument(
+        "--only",
+        type=int,
+        nargs="+",
+        help="measure these subjects' landscapes and surfaces and replace only their files "
+        "(e.g. after they were calibrated anew, `../calibration/`)",
+    )
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
     # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
@@ -100,14 +109,16 @@ def main() -> None:
         for surface, count in ((True, args.surfaces), (False, args.subjects))
         if n < count
     ]
+    if args.only:
+        jobs = [(n, surface, args.person) for n in args.only for surface in (True, False)]
     with ProcessPoolExecutor(args.workers) as pool:
         found = list(pool.map(measure, jobs))
     landscapes = [f for f in found if isinstance(f, Landscape)]
     surfaces = [f for f in found if isinstance(f, Surface)]
     PACKAGE_DIR.mkdir(exist_ok=True)
     walks = LandscapeConfig(person=args.person)
-    ship(landscapes, walks)
-    ship(surfaces, SurfaceConfig(walks=walks))
+    ship(landscapes, walks, replace_all=not args.only)
+    ship(surfaces, SurfaceConfig(walks=walks), replace_all=not args.only)
     if args.table:
         print(table(landscapes))
         print()

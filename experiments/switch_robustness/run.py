@@ -7,8 +7,8 @@ seconds. The SSCM protocol makes such jumps
 between its conditions; its largest, from the most to the least assisted, is 0.13 to 0.58 (the
 default). From 0.58, where the device never pulls, a jump is the assistance switched on. Each
 walk is deterministic. `--gain NAME=VALUE` (repeatable) walks the tracking person with that one
-of its `TrackingGains` changed. Writes one JSON line per walk and prints a Markdown table
-(subjects, first and new onsets by hold times):
+of each subject's `TrackingGains` (its calibration's, `sim.calibration`) changed. Writes one
+JSON line per walk and prints a Markdown table (subjects, first and new onsets by hold times):
 
     python experiments/switch_robustness/run.py --person tracking \\
         --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from bilo.records import collect
+from sim import calibration
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walk import switch
@@ -29,10 +30,12 @@ from sim.walker import Walker, WalkerConfig
 
 
 def jump(
-    job: tuple[str, int, float, float, float, float, TrackingGains | None],
+    job: tuple[str, int, float, float, float, float, dict[str, float]],
 ) -> dict[str, Any]:
-    """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`."""
-    person, number, hold, first, second, after, gains = job
+    """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`; `changes`
+    replace fields of the subject's own gains (`sim.calibration.gains_for`)."""
+    person, number, hold, first, second, after, changes = job
+    gains = replace(calibration.gains_for(number), **changes) if changes else None
     config = WalkerConfig(person=person)
     walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
     outcome = switch(walker, first, hold, second, after)
@@ -72,8 +75,8 @@ def table(rows: list[dict[str, Any]], holds: list[float]) -> str:
     return "\n".join(lines)
 
 
-def _gains(changes: list[str]) -> TrackingGains:
-    """TrackingGains with NAME=VALUE changes (TrackingGains checks each value's range)."""
+def _gains(changes: list[str]) -> dict[str, float]:
+    """The NAME=VALUE changes of TrackingGains fields, each checked against its range."""
     names = {f.name for f in fields(TrackingGains)}
     values: dict[str, float] = {}
     for change in changes:
@@ -87,7 +90,8 @@ def _gains(changes: list[str]) -> TrackingGains:
                 f"--gain takes NAME=VALUE, a number, with NAME one of {', '.join(sorted(names))} "
                 f"(got {change!r})"
             ) from None
-    return replace(TrackingGains(), **values)
+    replace(TrackingGains(), **values)
+    return values
 
 
 def main() -> None:
@@ -105,14 +109,14 @@ def main() -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="walk the tracking person with this TrackingGains field changed",
+        help="walk the tracking person with this field of each subject's TrackingGains changed",
     )
     args = parser.parse_args()
-    gains = _gains(args.gain) if args.gain else None
-    if gains is not None and args.person != "tracking":
+    changes = _gains(args.gain)
+    if changes and args.person != "tracking":
         parser.error("--gain changes the tracking person's gains; the person is " + args.person)
     jobs = [
-        (args.person, n, h, first, second, args.after, gains)
+        (args.person, n, h, first, second, args.after, changes)
         for n in args.subjects
         for first in args.firsts
         for second in args.seconds

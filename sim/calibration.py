@@ -1,0 +1,125 @@
+"""Per-subject calibrations of the tracking person: where they are kept and how a walk finds them.
+
+The tracking person's gains (`sim.person.TrackingGains`) are dimensionless and shared by all
+subjects, who walk inside the accepted gait ranges of `physiology.md` on them, some only just.
+`sim.calibrate` searches a few of the gains per subject so that its gait lies inside the ranges
+with a margin, and stores the result as a `Calibration`. Every walker of that subject then walks
+with the calibrated gains (`gains_for`, called by `sim.walker.Walker`):
+
+1. the calibration shipped in the package (``sim/calibrations/subject-NNNN.json``, subjects
+   0-15), if it was computed under the present key;
+2. else one cached by ``bilo calibrate`` under ``<cache>/calibrations/<key>/``
+   (`sim.provenance.default_cache_dir`);
+3. else the shared gains.
+
+The key (`key`) is the physics digest (`sim.provenance.physics_digest`) and the search's own
+source, so that a calibration found for other physics or by another search is never used: the
+subject is then back on the shared gains until calibrated again. A landscape's key includes the
+gains its subject walks with (`sim.landscape.code_key`).
+"""
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from bilo import records
+from bilo.errors import ConfigError
+from bilo.validation import check_int
+from sim.person import TrackingGains
+from sim.provenance import default_cache_dir, physics_digest
+
+SHIPPED = "calibrations"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One subject's calibrated gains and what the search measured.
+
+    Attributes:
+        subject: subject number.
+        key: the key it was computed under (`key`).
+        factors: each calibrated gain over its shared value.
+        gains: the whole gain set the subject walks with.
+        figures: the unassisted gait figures of the calibration walk with these gains.
+        cost: the search's cost of these gains (0: every figure inside its target, no fall).
+        start_cost: the same cost of the shared gains.
+        evaluations: candidates walked.
+        search: the settings of the search (`sim.calibrate.CalibrationConfig`).
+    """
+
+    subject: int
+    key: str
+    factors: dict[str, float]
+    gains: TrackingGains
+    figures: dict[str, float]
+    cost: float
+    start_cost: float
+    evaluations: int
+    search: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["gains"] = asdict(self.gains)
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "Calibration":
+        try:
+            values = dict(data)
+            values["gains"] = TrackingGains(**data["gains"])
+            return cls(**values)
+        except (KeyError, TypeError) as err:
+            raise ConfigError(f"not a calibration of this version: {err}") from err
+
+
+def key() -> str:
+    """A digest of what a calibration depends on: the physics and the search's source."""
+    digest = hashlib.sha256()
+    physics_digest(digest)
+    digest.update((resources.files("sim") / "calibrate.py").read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def file_name(subject: int) -> str:
+    return f"subject-{check_int('subject', subject, 0):04d}.json"
+
+
+def cached_path(subject: int, cache_dir: Path | None = None, under: str | None = None) -> Path:
+    """Where subject's calibration is cached under the key `under` (default: the present)."""
+    return (cache_dir or default_cache_dir()) / SHIPPED / (under or key()) / file_name(subject)
+
+
+def shipped(subject: int, under: str | None = None) -> Calibration | None:
+    """The calibration shipped in the package for `subject`, if computed under the key."""
+    entry = resources.files("sim") / SHIPPED / file_name(subject)
+    if not entry.is_file():
+        return None
+    data = json.loads(entry.read_text())
+    return Calibration.from_json(data) if data.get("key") == (under or key()) else None
+
+
+def find(subject: int, cache_dir: Path | None = None) -> Calibration | None:
+    """The subject's calibration under the present key, shipped or cached; None if none."""
+    present = key()
+    found = shipped(subject, present)
+    if found is not None:
+        return found
+    path = cached_path(subject, cache_dir, present)
+    return Calibration.from_json(json.loads(path.read_text())) if path.exists() else None
+
+
+def store(calibration: Calibration, cache_dir: Path | None = None) -> Path:
+    """Cache a calibration (atomically) where `find` looks for it."""
+    path = cached_path(calibration.subject, cache_dir, calibration.key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    records.write_json(path, calibration.to_json())
+    return path
+
+
+def gains_for(subject: int, cache_dir: Path | None = None) -> TrackingGains:
+    """The gains subject `subject` walks with: its calibration's, else the shared ones."""
+    found = find(subject, cache_dir)
+    return found.gains if found is not None else TrackingGains()
