@@ -58,7 +58,7 @@ def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path
     person = subject(0)
     assert landscape.find(0, tiny_config, tmp_path) is None
     first = landscape.load(person, tiny_config, tmp_path)
-    path = landscape.cached_path(0, landscape.code_key(tiny_config), tmp_path)
+    path = landscape.cached_path(0, landscape.code_key(tiny_config, 0), tmp_path)
     assert path.exists()
     assert Landscape.from_json(json.loads(path.read_text())) == first
     assert landscape.load(person, tiny_config, tmp_path) == first
@@ -116,8 +116,9 @@ REFLEX = LandscapeConfig(person="reflex")
 def test_shipped_landscapes_are_current(config, subjects):
     """The package's landscapes and surfaces were computed by the present physics (else CI
     recomputes them)."""
-    key = landscape.code_key(config)
-    stale = [n for n in subjects if landscape.shipped(n, key, config) is None]
+    stale = [
+        n for n in subjects if landscape.shipped(n, landscape.code_key(config, n), config) is None
+    ]
     assert not stale, (
         f"shipped {type(config).__name__} of subjects {stale} are missing or stale: "
         "run python experiments/landscapes/ship.py"

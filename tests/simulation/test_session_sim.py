@@ -56,8 +56,9 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
     assert errors_mean <= SURROGATE_ERROR_BOUND
 
 
-# The seed's optimizer measured 0.159 on these 48 runs (standard error 0.010, from starts 0.195
-# away on average; landscapes of 2026-12-15), about 2 standard errors of margin. The subjects'
-# optima lie at or near 0.13, below the safety bounds [0.21, 0.50], so few runs can end closer
-# than 0.08 to them.
-SURROGATE_ERROR_BOUND = 0.18
+# The seed's optimizer measured 0.188 on these 48 runs (standard error 0.012, from starts 0.215
+# away on average; the landscapes of 2026-12-15 with subjects 0-15 calibrated, whose optima sit
+# at 0.13 more often; on the shared gains' landscapes it was 0.159 from 0.195), about 2 standard
+# errors of margin. The optima lie at or near 0.13, below the safety bounds [0.21, 0.50], so on
+# average no run can end closer than 0.06 to them.
+SURROGATE_ERROR_BOUND = 0.21

@@ -75,7 +75,7 @@ def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: net metabolic power 6.9-7.4 W/kg for subjects 0-7 (60-min benchmark)",
+    reason="not met yet: net metabolic power 6.9-7.7 W/kg for subjects 0-7 (60-min benchmark)",
 )
 def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
