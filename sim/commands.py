@@ -199,7 +199,7 @@ def _summarize_calibrate(result: Result) -> str:
         [
             f"subject {result['subject']}: calibration {where} (key {result['key']})",
             "  gains: "
-            + (", ".join(changed) if changed else "the shared gains (they meet every target)"),
+            + (", ".join(changed) if changed else "the shared gains (no candidate did better)"),
             f"  cost {result['start_cost']:.2f} on the shared gains -> {result['cost']:.2f} "
             f"after {result['evaluations']} candidates",
             "  "

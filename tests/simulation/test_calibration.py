@@ -132,6 +132,10 @@ def test_bilo_calibrate_reports_shipped_then_computes_and_caches(
     shipped = json.loads(capsys.readouterr().out)
     assert shipped["source"] == "shipped"
     assert shipped["outside_accepted"] == []
+    assert main(["calibrate", "--subject", "3", "--quiet"]) == 0
+    summary = capsys.readouterr().out
+    assert "subject 3: calibration shipped with the package" in summary
+    assert "every figure within its accepted range" in summary
     monkeypatch.setenv("BILO_CACHE_DIR", str(tmp_path))
     argv = ["calibrate", "--subject", str(UNCALIBRATED), "--evaluations", "1", "--json", "--quiet"]
     assert main(argv) == 0
