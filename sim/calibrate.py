@@ -47,6 +47,7 @@ from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.person import TrackingGains
 from sim.subjects import subject as make_subject
+from sim.walk import walk_until
 from sim.walker import Walker, WalkerConfig
 
 CALIBRATED = (
@@ -158,13 +159,11 @@ def walk_figures(
     exo: ExoConfig | None = None if onset is None else walker_config.fitted_exo()
     walker = Walker(person, walker_config, gains=gains, exo=exo)
     total = config.warmup_s + (config.measure_s if onset is None else config.assisted_s)
-    while walker.time < config.warmup_s - 1e-9 and not walker.fell:
-        walker.step(TICKS)
+    walk_until(walker, config.warmup_s, TICKS)
     if onset is not None and not walker.fell:
         walker.set_device("powered", onset)
     start_t, start_x = walker.time, float(walker.data.qpos[0])
-    while walker.time < total - 1e-9 and not walker.fell:
-        walker.step(TICKS)
+    walk_until(walker, total, TICKS)
     out: dict[str, Any] = {
         "onset": onset,
         "fell": walker.fell,
@@ -202,20 +201,17 @@ def _score(factors: tuple[float, ...], walks: list[dict[str, Any]]) -> _Scored:
 
 
 def calibrate(
-    number: int,
-    config: CalibrationConfig | None = None,
-    progress: Progress | None = None,
-    mapper: Callable[..., Any] | None = None,
+    number: int, config: CalibrationConfig | None = None, progress: Progress | None = None
 ) -> Calibration:
-    """Search subject `number`'s factors (module docstring); `mapper` maps walks (default: a
-    process pool of `config.workers`, or the builtin map for one worker)."""
+    """Search subject `number`'s factors (module docstring), its walks in a process pool of
+    `config.workers` (in this process for one)."""
     config = config or CalibrationConfig()
     check_int("subject", number, 0)
     onsets: tuple[float | None, ...] = (None, *ASSISTED_ONSETS)
-    if mapper is None and config.workers > 1:
+    if config.workers > 1:
         with ProcessPoolExecutor(config.workers) as pool:
             return _search(number, config, onsets, pool.map, progress)
-    return _search(number, config, onsets, mapper or map, progress)
+    return _search(number, config, onsets, map, progress)
 
 
 def _search(

@@ -101,14 +101,18 @@ def shipped(subject: int, under: str | None = None) -> Calibration | None:
     return Calibration.from_json(data) if data.get("key") == (under or key()) else None
 
 
+def cached(
+    subject: int, cache_dir: Path | None = None, under: str | None = None
+) -> Calibration | None:
+    """The calibration cached for `subject` under the key (default: the present), if any."""
+    path = cached_path(subject, cache_dir, under)
+    return Calibration.from_json(json.loads(path.read_text())) if path.exists() else None
+
+
 def find(subject: int, cache_dir: Path | None = None) -> Calibration | None:
     """The subject's calibration under the present key, shipped or cached; None if none."""
     present = key()
-    found = shipped(subject, present)
-    if found is not None:
-        return found
-    path = cached_path(subject, cache_dir, present)
-    return Calibration.from_json(json.loads(path.read_text())) if path.exists() else None
+    return shipped(subject, present) or cached(subject, cache_dir, present)
 
 
 def store(calibration: Calibration, cache_dir: Path | None = None) -> Path:

@@ -145,14 +145,15 @@ def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
 def _execute_calibrate(args: argparse.Namespace, progress: Progress) -> Result:
     config = CalibrationConfig(evaluations=args.evaluations, workers=args.workers, seed=args.seed)
     begin = time.perf_counter()
-    found = None if args.force else calibration.find(args.subject)
-    source = "computed"
+    # Shipped first, then cached (`calibration.find`'s order), keeping where it came from.
+    found = None if args.force else calibration.shipped(args.subject)
+    source = "shipped"
+    if found is None and not args.force:
+        found, source = calibration.cached(args.subject), "cached"
     path = None
     if found is None:
-        found = calibrate(args.subject, config, progress)
+        found, source = calibrate(args.subject, config, progress), "computed"
         path = str(calibration.store(found))
-    else:
-        source = "shipped" if calibration.shipped(args.subject) is not None else "cached"
     return {
         **found.to_json(),
         "source": source,

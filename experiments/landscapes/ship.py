@@ -102,15 +102,16 @@ def main() -> None:
     )
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
-    # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
-    jobs = [
-        (n, surface, args.person)
-        for n in range(max(args.subjects, args.surfaces))
-        for surface, count in ((True, args.surfaces), (False, args.subjects))
-        if n < count
-    ]
     if args.only:
         jobs = [(n, surface, args.person) for n in args.only for surface in (True, False)]
+    else:
+        # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
+        jobs = [
+            (n, surface, args.person)
+            for n in range(max(args.subjects, args.surfaces))
+            for surface, count in ((True, args.surfaces), (False, args.subjects))
+            if n < count
+        ]
     with ProcessPoolExecutor(args.workers) as pool:
         found = list(pool.map(measure, jobs))
     landscapes = [f for f in found if isinstance(f, Landscape)]
