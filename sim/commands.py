@@ -108,11 +108,21 @@ def _summarize(result: Result) -> str:
             f"  metabolic net {fmt('metabolic_net_w_per_kg')} W/kg "
             f"(gross {fmt('metabolic_gross_w_per_kg')}, rigid-joint formula "
             f"{fmt('metabolic_raw_rigid_net_w_per_kg')})",
+            *_by_joint(result),
             f"  {result['steps_per_s']:.0f} steps/s vs bare mj_step "
             f"{result['bare_steps_per_s']:.0f}; "
             f"{result['realtime_factor']:.0f}x real time",
         ]
     )
+
+
+def _by_joint(result: Result) -> list[str]:
+    """The summary's line on where the net cost goes, for a person driven by joint torques."""
+    shares = result["metabolic_net_by_joint_w_per_kg"]
+    if not shares:
+        return []
+    parts = ", ".join(f"{joint} {value:.2f}" for joint, value in shares.items())
+    return [f"  net by joint (both legs): {parts} W/kg"]
 
 
 WALK = Command(

@@ -3,14 +3,25 @@
 A stride of a leg runs from one of its heel strikes to the next. Peaks are accumulated online
 (a 60-minute walk has nearly a million control ticks) and kept per stride; summaries average over
 the strides that start inside a scored window, so the start-up does not count.
+
+Each stride also keeps the positive and the negative work of the person's hip, knee and ankle in
+its stance (heel strike to the force plates' toe off) and its swing (`JOINT_WORK`): the walker's
+mechanics beside the figures a gait lab reports per joint (e.g. Winter 1991, "The Biomechanics
+and Motor Control of Human Gait", where a person's ankle does most of the positive work at
+push-off and the knee mostly absorbs).
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from sim.body import SIDES
+from sim.body import JOINTS, SIDES
 from sim.forceplate import GaitEvent
+
+# The keys of one joint's work in `GaitSummary.joint_work_j_per_kg`.
+JOINT_WORK = tuple(
+    f"{phase}_{sign}" for phase in ("stance", "swing") for sign in ("positive", "negative")
+)
 
 
 @dataclass(frozen=True)
@@ -27,6 +38,9 @@ class Stride:
     positive_ankle_work_late_stance_j: float
     positive_hip_work_late_stance_j: float
     positive_knee_work_late_stance_j: float
+    # Stance positive and negative work of the hip, knee and ankle, then the same in swing, J;
+    # negative work as a positive number (index 6 * phase + 2 * joint + sign).
+    joint_work_j: tuple[float, ...]
 
     @property
     def duration(self) -> float:
@@ -49,6 +63,7 @@ class _Accumulator:
         "power",
         "start",
         "toe_off",
+        "work",
     )
 
     def __init__(self, start: float) -> None:
@@ -60,6 +75,7 @@ class _Accumulator:
         self.ankle_work = 0.0
         self.hip_work = 0.0
         self.knee_work = 0.0
+        self.work = [0.0] * 12
 
 
 class GaitRecorder:
@@ -89,6 +105,7 @@ class GaitRecorder:
                         acc.ankle_work,
                         acc.hip_work,
                         acc.knee_work,
+                        tuple(acc.work),
                     )
                 )
             self._open[event.side] = _Accumulator(event.time)
@@ -116,10 +133,25 @@ class GaitRecorder:
                 acc.power = power
             if -exo[i] > acc.exo:
                 acc.exo = -exo[i]
+            hip = torques[j] * velocities[j]
+            knee = torques[j + 1] * velocities[j + 1]
+            # Unrolled, with conditionals: a loop or max() per tick costs more than the rest.
+            work = acc.work
+            b = 0 if acc.toe_off is None else 6
+            if hip > 0.0:
+                work[b] += hip * dt
+            else:
+                work[b + 1] -= hip * dt
+            if knee > 0.0:
+                work[b + 2] += knee * dt
+            else:
+                work[b + 3] -= knee * dt
+            if power > 0.0:
+                work[b + 4] += power * dt
+            else:
+                work[b + 5] -= power * dt
             if late_stance[i]:
-                hip = torques[j] * velocities[j]
-                knee = torques[j + 1] * velocities[j + 1]
-                # Only the positive work counts (conditionals: max() is a slow call per tick).
+                # Only the positive work counts.
                 if power > 0.0:
                     acc.ankle_work += power * dt
                 if hip > 0.0:
@@ -145,13 +177,17 @@ class GaitSummary:
     late_stance_work_share_ankle: float
     late_stance_work_share_hip: float
     late_stance_work_share_knee: float
+    # Mean over the strides of each joint's work per stride of one leg, J/kg, by `JOINTS`
+    # then `JOINT_WORK` (e.g. ``["hip"]["stance_positive"]``); NaN without strides.
+    joint_work_j_per_kg: dict[str, dict[str, float]]
 
 
 def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
     """Average the strides of a window; NaN where no stride had the figure."""
     if not strides:
         nan = float("nan")
-        return GaitSummary(0, nan, nan, nan, nan, nan, nan, nan, nan)
+        empty = {joint: dict.fromkeys(JOINT_WORK, nan) for joint in JOINTS}
+        return GaitSummary(0, nan, nan, nan, nan, nan, nan, nan, nan, empty)
     toe = [s.toe_off_fraction for s in strides if s.toe_off_fraction is not None]
     work = np.array(
         [
@@ -164,6 +200,12 @@ def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
         ]
     ).sum(axis=0)
     share = work / work.sum() if work.sum() > 0 else np.full(3, np.nan)
+    # Indexed [phase, joint, sign], as `Stride.joint_work_j`.
+    per_stride = np.mean([s.joint_work_j for s in strides], axis=0).reshape(2, 3, 2) / mass_kg
+    joint_work = {
+        joint: {name: float(per_stride[k // 2, j, k % 2]) for k, name in enumerate(JOINT_WORK)}
+        for j, joint in enumerate(JOINTS)
+    }
     return GaitSummary(
         strides=len(strides),
         stride_time_s=float(np.mean([s.duration for s in strides])),
@@ -175,4 +217,5 @@ def summarize(strides: list[Stride], mass_kg: float) -> GaitSummary:
         late_stance_work_share_ankle=float(share[0]),
         late_stance_work_share_hip=float(share[1]),
         late_stance_work_share_knee=float(share[2]),
+        joint_work_j_per_kg=joint_work,
     )

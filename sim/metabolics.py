@@ -24,12 +24,15 @@ Gross power = standing power + sum over joints of  max(P_ce, 0) / ETA_POSITIVE
 
 Only the person's own torques enter: an exoskeleton's torque is not the person's work, and no
 term depends on the device's setting. `raw` is the same formula on rigid joints throughout,
-reported beside the model's figure.
+reported beside the model's figure. For a person driven by joint torques the model also keeps
+each joint's share of the net cost (`net_by_joint_w_per_kg`, both legs), which sums to the net:
+where a walker's cost goes is the first thing to look at when it costs more than a person.
 """
 
 from dataclasses import dataclass
 
 from bilo.validation import check_range
+from sim.body import JOINTS
 
 ETA_POSITIVE = 0.25
 ETA_NEGATIVE = 1.2
@@ -76,12 +79,17 @@ class MetabolicModel:
         self.energy_j = 0.0
         self.raw_energy_j = 0.0
         self.duration_s = 0.0
+        # Each joint's share of the work term (hip, knee, ankle; right then left), J.
+        self.joint_energy_j = [0.0] * 6
+        self._fibres_charged = False
 
     def reset_totals(self) -> None:
         """Start a new averaging window (keeps the tendons' stored energy)."""
         self.energy_j = 0.0
         self.raw_energy_j = 0.0
         self.duration_s = 0.0
+        self.joint_energy_j = [0.0] * 6
+        self._fibres_charged = False
 
     def sample(
         self,
@@ -101,6 +109,8 @@ class MetabolicModel:
         raw = 0.0
         if fibres is not None:
             cost = (fibres[0] * inv_pos + fibres[1] * inv_neg) * dt
+            self._fibres_charged = True
+        joint_energy = self.joint_energy_j
         for j in range(6):
             work = torques[j] * velocities[j] * dt
             raw += work * inv_pos if work > 0 else -work * inv_neg
@@ -114,7 +124,9 @@ class MetabolicModel:
                 # The unit's work on the joint is the fibres' work less what the tendon kept.
                 work += stored - self._tendon_energy[side]
                 self._tendon_energy[side] = stored
-            cost += work * inv_pos if work > 0 else -work * inv_neg
+            charged = work * inv_pos if work > 0 else -work * inv_neg
+            cost += charged
+            joint_energy[j] += charged
         self.energy_j += cost + self.standing_w * dt
         self.raw_energy_j += raw + self.standing_w * dt
         self.duration_s += dt
@@ -125,6 +137,16 @@ class MetabolicModel:
 
     def net_w_per_kg(self) -> float:
         return self.gross_w_per_kg() - self.config.standing_w_per_kg
+
+    def net_by_joint_w_per_kg(self) -> dict[str, float] | None:
+        """Each joint's share of the net power over the window, both legs, W/kg; the shares sum
+        to `net_w_per_kg`. None once a tick was charged on muscle fibres (`sample`'s `fibres`),
+        whose work belongs to muscles, some of which span two joints."""
+        if self._fibres_charged:
+            return None
+        scale = 1.0 / (self.duration_s * self.mass)
+        energy = self.joint_energy_j
+        return {name: (energy[i] + energy[i + 3]) * scale for i, name in enumerate(JOINTS)}
 
     def raw_net_w_per_kg(self) -> float:
         """The plain rigid-joint formula over the same window, net."""

@@ -173,10 +173,17 @@ def walk(
             walker.metabolics.raw_net_w_per_kg() if metabolic_ok else None
         ),
         "metabolic_standing_w_per_kg": walker.metabolics.config.standing_w_per_kg,
+        "metabolic_net_by_joint_w_per_kg": (
+            walker.metabolics.net_by_joint_w_per_kg() if metabolic_ok else None
+        ),
         "late_stance_positive_work_share": {
             "ankle": _finite(scored.late_stance_work_share_ankle),
             "knee": _finite(scored.late_stance_work_share_knee),
             "hip": _finite(scored.late_stance_work_share_hip),
+        },
+        "joint_work_j_per_kg_per_stride": {
+            joint: {name: _finite(value) for name, value in work.items()}
+            for joint, work in scored.joint_work_j_per_kg.items()
         },
         "strides": scored.strides,
         "height_m": walking.body.height_m,

@@ -4,6 +4,7 @@ Their full runs are by hand (their READMEs); these only catch a script that no l
 with the package, such as a renamed function or key.
 """
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -55,11 +56,23 @@ def test_calibration_ship(tmp_path: Path) -> None:
     assert (tmp_path / "subject-0000.json").is_file()
 
 
+def test_gait_frontier(tmp_path: Path) -> None:
+    found = tmp_path / "frontier.json"
+    short = ["--warmup", "2", "--seconds", "2"]
+    args = ["--subjects", "0", "--evaluations", "2", "--popsize", "2", *short, "--out", str(found)]
+    assert "2 evaluations: best cost" in _run("gait_search/frontier.py", *args)
+    record = json.loads(found.read_text())
+    assert record["evaluations"] == 2 and "torso_lean_deg" in record["log_factors"]
+    out = _run("gait_search/frontier.py", "--check", str(found), "--check-subjects", "0", *short)
+    assert "| 0 | no |" in out
+
+
 def test_walk_benchmark(tmp_path: Path) -> None:
     rows = tmp_path / "walks.jsonl"
     args = ["--minutes", "0.1", "--subjects", "0", "--onsets", "0.3", "--events-minutes", "0"]
     out = _run("walk_benchmark/run.py", *args, "--out", str(rows))
     assert "| 0 | powered | 0.3 | False |" in out
+    assert "| subject | exo | p | hip W/kg |" in out
     assert len(rows.read_text().splitlines()) == 2
 
 

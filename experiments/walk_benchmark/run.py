@@ -2,7 +2,7 @@
 
 Runs `--workers` walks at a time (one by default: the machine is shared) and writes one JSON
 object per walk to `results.jsonl` next to this file, in the order of the walks, then prints the
-gait table in Markdown. Usage:
+gait table in Markdown, then where each walk's work and net cost go (`work_table`). Usage:
 
     python experiments/walk_benchmark/run.py [--person tracking|reflex] [--minutes 60]
         [--subjects 0 1 ... 7] [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10]
@@ -62,6 +62,42 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+# Where the work goes: each joint's share of the net cost (both legs), then its work per stride of
+# one leg in stance and swing (`bilo walk`'s `joint_work_j_per_kg_per_stride`).
+WORK_COLUMNS = [
+    ("net", "hip"),
+    ("net", "knee"),
+    ("net", "ankle"),
+    ("hip", "stance_positive"),
+    ("hip", "swing_positive"),
+    ("knee", "stance_negative"),
+    ("knee", "swing_negative"),
+    ("ankle", "stance_positive"),
+    ("ankle", "stance_negative"),
+]
+
+
+def work_table(rows: list[dict]) -> str:
+    """Where each walk's net cost (W/kg) and joint work (J/kg per stride of a leg) go."""
+    titles = [
+        f"{joint} W/kg" if kind == "net" else f"{kind} {joint.replace('_', ' ')} J/kg"
+        for kind, joint in WORK_COLUMNS
+    ]
+    lines = [
+        "| subject | exo | p | " + " | ".join(titles) + " |",
+        "|" + " --- |" * (3 + len(WORK_COLUMNS)),
+    ]
+    for row in rows:
+        shares = row["metabolic_net_by_joint_w_per_kg"] or {}
+        work = row["joint_work_j_per_kg_per_stride"]
+        cells = [str(row["subject"]), row["exo"], "-" if row["p"] is None else str(row["p"])]
+        for kind, name in WORK_COLUMNS:
+            value = shares.get(name) if kind == "net" else work[kind][name]
+            cells.append("-" if value is None else f"{value:.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
@@ -109,6 +145,8 @@ def main() -> None:
             out.write(json.dumps(result) + "\n")
             out.flush()
     print(table(rows))
+    print()
+    print(work_table(rows))
 
 
 if __name__ == "__main__":

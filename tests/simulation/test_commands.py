@@ -84,5 +84,15 @@ def test_walk_with_the_reflex_person(capsys: pytest.CaptureFixture[str]) -> None
     result = json.loads(capsys.readouterr().out)
     assert result["person"] == "reflex"
     assert not result["fell"]
-    # Its metabolic figure is charged on the muscle fibres, so it differs from the joints'.
+    # Its metabolic figure is charged on the muscle fibres, so it differs from the joints', and
+    # it has no share by joint.
     assert result["metabolic_net_w_per_kg"] != result["metabolic_raw_rigid_net_w_per_kg"]
+    assert result["metabolic_net_by_joint_w_per_kg"] is None
+    assert result["joint_work_j_per_kg_per_stride"]["ankle"]["stance_positive"] > 0.0
+
+
+def test_walk_summary_says_where_the_net_goes(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["walk", "--minutes", "0.1", "--no-exo"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "net by joint" in x)
+    assert "hip" in line and "knee" in line and "ankle" in line and "W/kg" in line

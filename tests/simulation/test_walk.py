@@ -81,6 +81,22 @@ def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
 
 
+def test_where_the_work_goes_adds_up(minute_walk: dict) -> None:
+    shares = minute_walk["metabolic_net_by_joint_w_per_kg"]
+    assert sum(shares.values()) == pytest.approx(minute_walk["metabolic_net_w_per_kg"], rel=1e-9)
+    # The strides' joint work (one leg per stride) through the rigid-joint formula, for two legs
+    # over a stride time, is the rigid-joint figure the metabolic model summed tick by tick.
+    work = minute_walk["joint_work_j_per_kg_per_stride"]
+    positive = sum(w["stance_positive"] + w["swing_positive"] for w in work.values())
+    negative = sum(w["stance_negative"] + w["swing_negative"] for w in work.values())
+    raw = 2.0 * (positive / 0.25 + negative / 1.2) / minute_walk["stride_time_s"]
+    assert raw == pytest.approx(minute_walk["metabolic_raw_rigid_net_w_per_kg"], rel=0.03)
+    # As in people (Winter 1991): the ankle's positive work is its push-off, in stance, and the
+    # swing knee absorbs.
+    assert work["ankle"]["stance_positive"] > 10.0 * work["ankle"]["swing_positive"]
+    assert work["knee"]["swing_negative"] > 10.0 * work["knee"]["swing_positive"]
+
+
 def test_walking_speed_does_not_drift() -> None:
     # A push-off that rises with speed above the target is a positive feedback: an earlier
     # controller drove walkers from 1.2 to 1.3-1.4 m/s within a minute (sim/person.py). Subject
