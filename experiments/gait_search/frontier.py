@@ -15,7 +15,8 @@ crouched gaits that a joint-work cost favours (issue 3); 8 degrees is just above
 gait's worst joint (the hip, 7.0-8.1 degrees RMS). No assisted walk and no abrupt switch is in
 the cost, so the result is a lower bound for this controller, not a set of gains to ship.
 
-    python experiments/gait_search/frontier.py --workers 2             # about 9 min
+    python experiments/gait_search/frontier.py --workers 2             # about 12 min
+    python experiments/gait_search/frontier.py --workers 2 --start frontier.json --out F2
     python experiments/gait_search/frontier.py --check frontier.json   # subjects 0-7, 1 min each
 
 Writes `--out` (default `frontier.json` here) after every generation: the best factors, their
@@ -36,19 +37,23 @@ import cma
 import numpy as np
 from search import _run  # the gait search's scored walk: figures, angle errors, support phases
 
+from sim.calibrate import ACCEPTED
 from sim.calibration import gains_for
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walker import Walker
 
 HERE = Path(__file__).resolve().parent
-# Issue 3's accepted ranges (physiology.md), unassisted.
+# Issue 3's accepted ranges (`sim.calibrate.ACCEPTED`) under the names of `search._run`.
 RANGES = {
-    "speed": (1.15, 1.25),
-    "stride": (0.95, 1.25),
-    "toe_off": (0.58, 0.68),
-    "moment": (1.2, 1.8),
-    "power": (2.0, 4.5),
+    short: ACCEPTED[key]
+    for short, key in (
+        ("speed", "speed_mps"),
+        ("stride", "stride_time_s"),
+        ("toe_off", "toe_off_fraction"),
+        ("moment", "peak_ankle_moment_nm_per_kg"),
+        ("power", "peak_ankle_power_w_per_kg"),
+    )
 }
 # Every gain but the foot placement's and the timing's (the balance the switch searches set).
 DEFAULT_GAINS = [
@@ -108,15 +113,17 @@ def search(args: argparse.Namespace) -> dict:
         "popsize": args.popsize,
         "verbose": -9,
     }
-    es = cma.CMAEvolutionStrategy([0.0] * len(names), args.sigma, options)
+    start = json.loads(args.start.read_text())["log_factors"] if args.start else {}
+    x0 = [start.get(name, 0.0) for name in names]
+    es = cma.CMAEvolutionStrategy(x0, args.sigma, options)
     best: dict = {"cost": math.inf}
     done = 0
     with ProcessPoolExecutor(args.workers) as pool:
         while done < args.evaluations:
             candidates = es.ask()
             if done == 0:
-                # The subjects' own gains are the first candidate: the reference.
-                candidates[0] = np.zeros(len(names))
+                # The start (the subjects' own gains by default) is the first candidate.
+                candidates[0] = np.array(x0)
             factors = [dict(zip(names, map(float, x), strict=True)) for x in candidates]
             jobs = [(n, f, args.warmup, args.seconds) for f in factors for n in args.subjects]
             walks = list(pool.map(_walk_job, jobs))
@@ -167,6 +174,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=float, default=20.0)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--start", type=Path, help="start from a result's factors (its JSON)")
     parser.add_argument("--out", type=Path, default=HERE / "frontier.json")
     parser.add_argument("--check", type=Path, help="walk a result's factors instead of searching")
     parser.add_argument("--check-subjects", type=int, nargs="+", default=list(range(8)))
