@@ -114,11 +114,12 @@ class GaitRecorder:
         self,
         dt: float,
         torques: list[float],
-        velocities: list[float],
+        powers: list[float],
         exo: tuple[float, float],
         late_stance: tuple[bool, bool],
     ) -> None:
-        """One tick: the person's joint torques and velocities (hip, knee, ankle; right, left)."""
+        """One tick: the person's mean joint torques (N m) and powers (W) over the tick (hip,
+        knee, ankle; right, left; `sim.meter`)."""
         opened = self._open
         for i, acc in enumerate((opened["r"], opened["l"])):
             if acc is None:
@@ -126,15 +127,15 @@ class GaitRecorder:
             j = 3 * i
             # The model's ankle is dorsiflexion-positive; plantarflexion moments are negative.
             ankle = torques[j + 2]
-            power = ankle * velocities[j + 2]
+            power = powers[j + 2]
             if -ankle > acc.moment:
                 acc.moment = -ankle
             if power > acc.power:
                 acc.power = power
             if -exo[i] > acc.exo:
                 acc.exo = -exo[i]
-            hip = torques[j] * velocities[j]
-            knee = torques[j + 1] * velocities[j + 1]
+            hip = powers[j]
+            knee = powers[j + 1]
             # Unrolled, with conditionals: a loop or max() per tick costs more than the rest.
             work = acc.work
             b = 0 if acc.toe_off is None else 6

@@ -22,6 +22,10 @@ Gross power = standing power + sum over joints of  max(P_ce, 0) / ETA_POSITIVE
   (e.g. Waters and Mulroy 1999, Gait Posture 9:207-231; `physiology.md`). Walking's gross is
   standing plus the work term, so net (gross - standing) is the work term alone.
 
+The joints' work comes tick by tick (the person's 8 ms control tick) from `sim.meter`, which
+sums it over the tick's physics steps as the integrator applies the forces; positive and
+negative work are told apart per tick, the person's own time scale (split per 2 ms physics step
+instead, the PD laws' fast transients would add about 0.4 W/kg for subject 0, `sim.meter`).
 Only the person's own torques enter: an exoskeleton's torque is not the person's work, and no
 term depends on the device's setting. `raw` is the same formula on rigid joints throughout,
 reported beside the model's figure. For a person driven by joint torques the model also keeps
@@ -95,10 +99,11 @@ class MetabolicModel:
         self,
         dt: float,
         torques: list[float],
-        velocities: list[float],
+        powers: list[float],
         fibres: tuple[float, float] | None = None,
     ) -> float:
-        """Charge one tick of the person's joint torques (N m) and velocities (rad/s); W gross.
+        """Charge one tick of the person's joint torques (N m) and powers (W), each the mean over
+        the tick (`sim.meter`); returns the tick's mean gross power, W.
 
         `fibres`: for a person made of muscles, its fibres' positive and negative power (W, both
         >= 0; `Person.fibre_power`), charged in place of the joints' work (module docstring).
@@ -112,7 +117,7 @@ class MetabolicModel:
             self._fibres_charged = True
         joint_energy = self.joint_energy_j
         for j in range(6):
-            work = torques[j] * velocities[j] * dt
+            work = powers[j] * dt
             raw += work * inv_pos if work > 0 else -work * inv_neg
             if fibres is not None:
                 continue

@@ -24,6 +24,7 @@ from sim.body import SIDES, add_exoskeleton, build_spec
 from sim.exo import DeviceMode, ExoConfig, Exoskeleton
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
+from sim.meter import JointMeter
 from sim.metabolics import MetabolicConfig, MetabolicModel
 from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
 from sim.reflex import ReflexGains, ReflexPerson
@@ -155,6 +156,7 @@ class Walker:
         self.metabolics = MetabolicModel(body.mass_kg, metabolic)
         self.metabolic_power_w = self.metabolics.standing_w
         self.person.attach(self.data.ctrl, self.model.actuator_biasprm)
+        self.meter = JointMeter(self.model, self.data)
         self._start_pose()
 
     # -- state accessors ---------------------------------------------------------------------
@@ -229,6 +231,7 @@ class Walker:
         substeps = self.config.ticks
         dt = self.tick_s
         device = self.device
+        meter = self.meter
         exo = (0.0, 0.0)
         # root_z slides relative to the pelvis body's rest height.
         fall_z = (
@@ -249,21 +252,20 @@ class Walker:
                 device.update(time)
                 exo = device.torque
             person.control(time, d.qpos, d.qvel, plates.forces, events, exo)
-            torques = d.actuator_force[:6].tolist()
-            velocities = d.qvel[3:9].tolist()
             stance = person.stance
             late = (
                 stance["r"] and person.phase("r", time) >= LATE_STANCE,
                 stance["l"] and person.phase("l", time) >= LATE_STANCE,
             )
-            self.gait.sample(dt, torques, velocities, exo, late)
-            self.metabolic_power_w = self.metabolics.sample(
-                dt, torques, velocities, person.fibre_power()
-            )
-            mujoco.mj_step(m, d, nstep=substeps)
+            meter.advance(substeps)
             if d.time < time:
                 # MuJoCo resets the state when it diverges (NaN, singular inertia): that is a
                 # failed walk, never a fresh start.
                 self.fell = True
                 self.diverged = True
                 return
+            torques, powers = meter.torques(), meter.powers()
+            self.gait.sample(dt, torques, powers, exo, late)
+            self.metabolic_power_w = self.metabolics.sample(
+                dt, torques, powers, person.fibre_power()
+            )

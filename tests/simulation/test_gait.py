@@ -15,10 +15,14 @@ def _stride(recorder: GaitRecorder, start: float, stance: tuple, swing: tuple) -
     ticks of `swing`; the left leg never lands, so only the right one has strides."""
     recorder.events([GaitEvent(start, "r", "heel_strike")])
     for _ in range(60):
-        recorder.sample(DT, *stance, (0.0, 0.0), (False, False))
+        recorder.sample(DT, stance[0], _powers(*stance), (0.0, 0.0), (False, False))
     recorder.events([GaitEvent(start + 0.6, "r", "toe_off")])
     for _ in range(40):
-        recorder.sample(DT, *swing, (0.0, 0.0), (False, False))
+        recorder.sample(DT, swing[0], _powers(*swing), (0.0, 0.0), (False, False))
+
+
+def _powers(torques: list[float], velocities: list[float]) -> list[float]:
+    return [t * v for t, v in zip(torques, velocities, strict=True)]
 
 
 def test_joint_work_is_split_by_phase_and_sign() -> None:
