@@ -24,8 +24,8 @@ from sim.body import SIDES, add_exoskeleton, build_spec
 from sim.exo import DeviceMode, ExoConfig, Exoskeleton
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
-from sim.meter import JointMeter
 from sim.metabolics import MetabolicConfig, MetabolicModel
+from sim.meter import JointMeter
 from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
 from sim.reflex import ReflexGains, ReflexPerson
 from sim.subjects import Subject

@@ -19,7 +19,8 @@ def test_standing_costs_the_standing_rate() -> None:
 
 def test_positive_and_negative_work_efficiencies_at_a_rigid_joint() -> None:
     model = MetabolicModel(50.0)
-    # Torques (N m) and powers (W): 10 W of positive hip work for 1 s, then 12 W of negative knee work for 1 s.
+    # Torques (N m) and powers (W): 10 W of positive hip work for 1 s, then 12 W of negative
+    # knee work for 1 s.
     for _ in range(250):
         model.sample(DT, [10.0, 0, 0, 0, 0, 0], [10.0, 0, 0, 0, 0, 0])
     for _ in range(250):
