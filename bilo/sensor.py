@@ -31,7 +31,7 @@ def gains(h_s: ArrayLike, tau_s: float) -> FloatArray:
     h = np.asarray(h_s, dtype=float)
     if np.any(h < 0) or not np.all(np.isfinite(h)):
         raise ConfigError("breath intervals h_s must be finite and >= 0")
-    a = h / tau_s
+    a: FloatArray = h / tau_s
     if np.any(a > 1):
         raise ConfigError(f"breath intervals must not exceed tau_s = {tau_s} s (max h = {h.max()})")
     return a
