@@ -10,7 +10,12 @@ the shipped file bit for bit, and only if all agree writes the new key into ever
 
 The simulation is deterministic, so a change that alters the physics of any subject shows in
 these; where one differs, nothing is written and the landscapes must be shipped again
-(`ship.py`). Subjects walking with gains of their own (`sim.calibration`) are left to
+(`ship.py`). Deterministic on one machine and one set of library builds, that is: on the
+container of 2026-12-20 (AVX2 without AVX-512, numpy 2.4.6, numba 0.68.1) the unchanged code
+measured subject 0's reflex landscape within 0.01 W/kg of the shipped one and subject 16's
+tracking landscape differently too, not bit for bit, as another CPU's vector code or another
+build rounds differently and a walk parts from the shipped one. There this script refuses.
+Subjects walking with gains of their own (`sim.calibration`) are left to
 ``ship.py --only``: their key holds their gains, and the subjects checked here must not be among
 them.
 """
