@@ -51,6 +51,7 @@ class DetectorConfig:
 
 @dataclass(slots=True)
 class _FootState:
+    side: str
     loaded: bool = False
     pending_since: float | None = None
 
@@ -65,8 +66,8 @@ class ForcePlates:
         self._z_right, self._z_left = (
             int(model.sensor_adr[model.sensor(f"grf_{side}").id]) + 2 for side in SIDES
         )
-        self._feet = {side: _FootState() for side in SIDES}
-        self._sides = tuple(self._feet.items())
+        self._feet = {side: _FootState(side) for side in SIDES}
+        self._right, self._left = (self._feet[side] for side in SIDES)
         self.events: list[GaitEvent] = []
         # The forces of the last `update`, (right, left) N.
         self.forces = (0.0, 0.0)
@@ -83,12 +84,11 @@ class ForcePlates:
 
         The sample's forces are kept in `forces`.
         """
-        self.forces = forces = self.vertical(data)
+        self.forces = right, left = self.vertical(data)
         config = self.config
         new: list[GaitEvent] = []
-        for (side, foot), force in zip(self._sides, forces, strict=True):
-            crossing = force < config.off_n if foot.loaded else force > config.on_n
-            if not crossing:
+        for foot, force in ((self._right, right), (self._left, left)):
+            if not (force < config.off_n if foot.loaded else force > config.on_n):
                 foot.pending_since = None
                 continue
             time = float(data.time)
@@ -96,7 +96,7 @@ class ForcePlates:
                 foot.pending_since = time
             if time - foot.pending_since >= config.debounce_s - 1e-9:
                 kind: EventKind = "toe_off" if foot.loaded else "heel_strike"
-                new.append(GaitEvent(foot.pending_since, side, kind))
+                new.append(GaitEvent(foot.pending_since, foot.side, kind))
                 foot.loaded = not foot.loaded
                 foot.pending_since = None
         if new:

@@ -59,6 +59,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Protocol
 
+import numba
 import numpy as np
 
 from bilo.validation import check_range
@@ -128,6 +129,147 @@ class Person(Protocol):
         fibres' work the metabolic model infers from the joints (`sim.metabolics`)."""
 
 
+# Rows of `TrackingPerson._tables`, the normative references over `PHASE_BINS` bins, rad and
+# rad per stride: hip, its derivative, knee, its derivative, ankle, and the foot's pitch.
+HIP, HIP_D, KNEE, KNEE_D, ANKLE, FOOT = range(6)
+# Entries of `TrackingPerson._gains`: the gains in SI units (`TrackingGains` times M g L or its
+# damping scale), then the constants the control law reads.
+(
+    TORSO_KP,
+    TORSO_KD,
+    TORSO_LEAN,
+    SWING_HIP_KP,
+    SWING_HIP_KD,
+    SWING_KNEE_KP,
+    SWING_KNEE_KD,
+    SWING_ANKLE_KP,
+    SWING_ANKLE_KD,
+    STANCE_KNEE_KP,
+    STANCE_KNEE_KD,
+    STANCE_ANKLE_KP,
+    STANCE_ANKLE_KD,
+    THIGH_OFFSET,
+    FOOT_CD,
+    FOOT_CV,
+    TARGET_SPEED,
+    UNLOADING,
+    THIGH_LEN,
+    SHANK_LEN,
+) = range(20)
+
+
+@numba.njit(cache=True)
+def reference_phase_of(
+    stance: bool, own_hs: float, other_hs: float, last_to: float, time: float, stride: float
+) -> float:
+    """The phase at which a leg's normative references are read (see REFERENCE_TOE_OFF)."""
+    if stance:
+        own = (time - own_hs) / stride
+        if other_hs > own_hs:
+            own = max(own, CONTRA_HEEL_STRIKE + (time - other_hs) / stride)
+        return min(own, REFERENCE_TOE_OFF)
+    swing = (1.0 - REFERENCE_TOE_OFF) * stride
+    return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min((time - last_to) / swing, 0.999)
+
+
+@numba.njit(cache=True)
+def ankle_x(qpos: np.ndarray, leg: int, thigh_len: float, shank_len: float) -> float:
+    """Horizontal position of leg's (0 right, 1 left) ankle, from planar kinematics."""
+    j = 3 + 3 * leg
+    pitch = qpos[2]
+    thigh = qpos[j] - pitch
+    shank = thigh - qpos[j + 1]
+    return qpos[0] + thigh_len * math.sin(thigh) + shank_len * math.sin(shank)
+
+
+# Compiled because the law ran in Python at about a fifth of the walker's time, as much as a
+# third of the physics steps (py-spy, 2026-12-20); numba's dispatcher takes about 70 ns per
+# argument, so the legs' state travels as scalars and the tables as a few arrays.
+@numba.njit(cache=True)
+def _track(
+    time: float,
+    stance_r: bool,
+    stance_l: bool,
+    hs_r: float,
+    hs_l: float,
+    to_r: float,
+    to_l: float,
+    stride: float,
+    push: float,
+    exo_r: float,
+    exo_l: float,
+    grf_r: float,
+    grf_l: float,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    tables: np.ndarray,
+    feedforward: np.ndarray,
+    exo_sum: np.ndarray,
+    exo_count: np.ndarray,
+    gains: np.ndarray,
+    ctrl: np.ndarray,
+    bias: np.ndarray,
+) -> None:
+    """One tick of `TrackingPerson.control` after its gait events: the commands into `ctrl`
+    and the affine bias `bias` (MuJoCo's arrays), and the device's torque binned by phase."""
+    x, pitch = qpos[0], qpos[2]
+    vx, pitch_d = qvel[0], qvel[2]
+    torso_torque = -(gains[TORSO_KP] * (pitch - gains[TORSO_LEAN]) + gains[TORSO_KD] * pitch_d)
+    swing_hip_torque = 0.0
+    stance = (stance_r, stance_l)
+    hs = (hs_r, hs_l)
+    to = (to_r, to_l)
+    exo = (exo_r, exo_l)
+    for i in range(2):
+        j = 3 + 3 * i
+        a = 3 * i
+        phase = reference_phase_of(stance[i], hs[i], hs[1 - i], to[i], time, stride)
+        n = int(phase * PHASE_BINS)
+        if stance[i]:
+            knee_kp, knee_kd = gains[STANCE_KNEE_KP], gains[STANCE_KNEE_KD]
+            ankle_kp, ankle_kd = gains[STANCE_ANKLE_KP], gains[STANCE_ANKLE_KD]
+            ctrl[a + 1] = knee_kp * tables[KNEE, n]
+            # Plantarflexors pull only: the reflex unloading cannot turn the feedforward into a
+            # dorsiflexion moment.
+            own = push * feedforward[i, n] - gains[UNLOADING] * exo[i]
+            ctrl[a + 2] = ankle_kp * tables[ANKLE, n] + (own if own < 0.0 else 0.0)
+            exo_sum[i, n] += exo[i]
+            exo_count[i, n] += 1.0
+        else:
+            hip, knee = qpos[j], qpos[j + 1]
+            com_d = x - ankle_x(qpos, 1 - i, gains[THIGH_LEN], gains[SHANK_LEN])
+            place = gains[FOOT_CD] * com_d + gains[FOOT_CV] * (vx - gains[TARGET_SPEED])
+            hip_ref = tables[HIP, n] + gains[THIGH_OFFSET] + place + pitch
+            hip_kp, hip_kd = gains[SWING_HIP_KP], gains[SWING_HIP_KD]
+            ctrl[a] = hip_kp * hip_ref + hip_kd * (tables[HIP_D, n] / stride + pitch_d)
+            swing_hip_torque += ctrl[a] - hip_kp * hip - hip_kd * qvel[j]
+            bias[a, 1], bias[a, 2] = -hip_kp, -hip_kd
+            knee_kp, knee_kd = gains[SWING_KNEE_KP], gains[SWING_KNEE_KD]
+            ctrl[a + 1] = knee_kp * tables[KNEE, n] + knee_kd * tables[KNEE_D, n] / stride
+            # The swing foot's pitch is held in the world frame, so the toe clears the floor
+            # whatever the shank does.
+            shank_world = hip - pitch - knee
+            ankle_kp, ankle_kd = gains[SWING_ANKLE_KP], gains[SWING_ANKLE_KD]
+            ctrl[a + 2] = ankle_kp * (tables[FOOT, n] - shank_world)
+        bias[a + 1, 1], bias[a + 1, 2] = -knee_kp, -knee_kd
+        bias[a + 2, 1], bias[a + 2, 2] = -ankle_kp, -ankle_kd
+    # Stance hips share the trunk torque by load and cancel the swing hip's reaction.
+    grf = (grf_r, grf_l)
+    total = 0.0
+    legs = 0
+    for i in range(2):
+        if stance[i]:
+            total += grf[i]
+            legs += 1
+    for i in range(2):
+        if stance[i]:
+            share = grf[i] / total if total > 1e-6 else 1.0 / legs
+            a = 3 * i
+            bias[a, 1] = 0.0
+            bias[a, 2] = 0.0
+            ctrl[a] = share * (torso_torque - swing_hip_torque)
+
+
 @dataclass(frozen=True)
 class TrackingGains:
     """Gains of `TrackingPerson`, made dimensionless by body weight M*g and leg length L.
@@ -194,21 +336,56 @@ class TrackingPerson:
         self._k = stiff
         self._b = stiff * math.sqrt(leg_length_m / GRAVITY)
         n = PHASE_BINS
-        # Python lists: indexing them per tick is several times cheaper than numpy scalars.
-        self._hip = (reference.HIP.table(n) * DEG).tolist()
-        self._hip_d = (reference.HIP.table(n, derivative=True) * DEG).tolist()
-        self._knee = (reference.KNEE.table(n) * DEG).tolist()
-        self._knee_d = (reference.KNEE.table(n, derivative=True) * DEG).tolist()
-        self._ankle = (reference.ANKLE.table(n) * DEG).tolist()
         foot = reference.HIP.table(n) - reference.KNEE.table(n) + reference.ANKLE.table(n)
-        self._foot = (foot * DEG).tolist()
+        self._tables = DEG * np.array(
+            [
+                reference.HIP.table(n),
+                reference.HIP.table(n, derivative=True),
+                reference.KNEE.table(n),
+                reference.KNEE.table(n, derivative=True),
+                reference.ANKLE.table(n),
+                foot,
+            ]
+        )
+        g = self.gains
+        k, b = self._k, self._b
+        self._gains = np.array(
+            [
+                g.torso_kp * k,
+                g.torso_kd * b,
+                g.torso_lean_deg * DEG,
+                g.swing_hip_kp * k,
+                g.swing_hip_kd * b,
+                g.swing_knee_kp * k,
+                g.swing_knee_kd * b,
+                g.swing_ankle_kp * k,
+                g.swing_ankle_kd * b,
+                g.stance_knee_kp * k,
+                g.stance_knee_kd * b,
+                g.stance_ankle_kp * k,
+                g.stance_ankle_kd * b,
+                g.swing_thigh_offset_deg * DEG,
+                g.foot_cd,
+                g.foot_cv,
+                self.target_speed,
+                self.reflex_unloading,
+                thigh_m,
+                shank_m,
+            ]
+        )
         # Plantarflexor moment is negative in the model's ankle convention (dorsiflexion +).
         self._moment = -np.maximum(reference.ANKLE_MOMENT_NM_PER_KG.table(n), 0.0) * mass_kg
-        self._ff = {side: self._moment.copy() for side in SIDES}
-        self._ff_now = [self._ff[side].tolist() for side in SIDES]
-        self._exo_sum = {side: np.zeros(n) for side in SIDES}
-        self._exo_count = {side: np.zeros(n) for side in SIDES}
+        # The ankle feedforward of each leg (rows right, left), adapted at its heel strikes,
+        # and the device's torque summed and counted per phase bin since then.
+        self._ff = np.array([self._moment, self._moment])
+        self._exo_sum = np.zeros((len(SIDES), n))
+        self._exo_count = np.zeros((len(SIDES), n))
         self.attach(np.zeros(6), np.zeros((6, 10)))
+        self.reset(0.0)
+        # One tick compiles the kernels, or loads them from numba's cache, here rather than
+        # inside a walk's first, timed tick; `reset` then clears what it left.
+        self.control(0.0, np.zeros(9), np.zeros(9), (0.0, 0.0), [], (0.0, 0.0))
+        self._exo_count[:] = 0.0
         self.reset(0.0)
 
     def reset(self, time: float) -> None:
@@ -223,9 +400,6 @@ class TrackingPerson:
         self.stride_time = self.nominal_stride
         self._speed = self.target_speed
         self._start = time
-        self._ctrl = [0.0] * 6
-        self._kp = [0.0] * 6
-        self._kd = [0.0] * 6
 
     def attach(self, ctrl: np.ndarray, biasprm: np.ndarray) -> None:
         self._out_ctrl = ctrl
@@ -244,15 +418,14 @@ class TrackingPerson:
 
     def reference_phase(self, side: str, time: float) -> float:
         """The phase at which the leg's normative references are read (see REFERENCE_TOE_OFF)."""
-        if self.stance[side]:
-            own = (time - self.last_hs[side]) / self.stride_time
-            other = self.last_hs["l" if side == "r" else "r"]
-            if other > self.last_hs[side]:
-                own = max(own, CONTRA_HEEL_STRIKE + (time - other) / self.stride_time)
-            return min(own, REFERENCE_TOE_OFF)
-        swing = (1.0 - REFERENCE_TOE_OFF) * self.stride_time
-        return REFERENCE_TOE_OFF + (1.0 - REFERENCE_TOE_OFF) * min(
-            (time - self.last_to[side]) / swing, 0.999
+        other = "l" if side == "r" else "r"
+        return reference_phase_of(
+            self.stance[side],
+            self.last_hs[side],
+            self.last_hs[other],
+            self.last_to[side],
+            time,
+            self.stride_time,
         )
 
     def push_scale(self, time: float) -> float:
@@ -273,16 +446,16 @@ class TrackingPerson:
 
     def _adapt(self, side: str) -> None:
         """Move the ankle feedforward towards the normative moment less the device's torque."""
-        count = self._exo_count[side]
+        leg = SIDES.index(side)
+        count = self._exo_count[leg]
         seen = count > 0
         exo = np.zeros(PHASE_BINS)
-        exo[seen] = self._exo_sum[side][seen] / count[seen]
+        exo[seen] = self._exo_sum[leg][seen] / count[seen]
         # With the reflex's share, the person's ankle moment plus the device's stays normative
         # once adapted.
         target = np.minimum(self._moment - (1.0 - self.reflex_unloading) * exo, 0.0)
-        self._ff[side] += self.adapt_rate * (target - self._ff[side])
-        self._ff_now[SIDES.index(side)] = self._ff[side].tolist()
-        self._exo_sum[side][:] = 0.0
+        self._ff[leg] += self.adapt_rate * (target - self._ff[leg])
+        self._exo_sum[leg] = 0.0
         count[:] = 0.0
 
     def control(
@@ -295,89 +468,55 @@ class TrackingPerson:
         exo_torque: tuple[float, float],
     ) -> None:
         g = self.gains
-        # Indexing lists is several times cheaper than indexing numpy arrays.
-        qpos, qvel = qpos_now.tolist(), qvel_now.tolist()
-        x, _, pitch = qpos[0], qpos[1], qpos[2]
-        vx, pitch_d = qvel[0], qvel[2]
         for event in events:
             side = event.side
             self._unloaded[side] = event.kind == "toe_off"
             if event.kind == "heel_strike" and not self.stance[side]:
                 leg = SIDES.index(side)
                 swing_time = time - self.last_to[side]
-                ahead = self._ankle_x(leg, qpos) > self._ankle_x(1 - leg, qpos)
+                ahead = self._ankle_x(leg, qpos_now) > self._ankle_x(1 - leg, qpos_now)
                 if ahead and swing_time > g.min_swing_s:
                     self._heel_strike(side, time)
         # A stance foot that has left the floor starts its swing once the other leg carries the
         # body. A toe off is kept until then rather than dropped: when it came just before the
         # other heel strike, dropping it left the leg on stance control in the air, with no step.
-        for side, other in (("r", "l"), ("l", "r")):
-            if self.stance[side] and self._unloaded[side] and self.stance[other]:
-                self.stance[side] = False
-                self.last_to[side] = time
+        stance, unloaded = self.stance, self._unloaded
+        if unloaded["r"] and stance["r"] and stance["l"]:
+            stance["r"] = False
+            self.last_to["r"] = time
+        if unloaded["l"] and stance["l"] and stance["r"]:
+            stance["l"] = False
+            self.last_to["l"] = time
         # Stride-averaged walking speed for the push-off term (first-order, ~1 stride).
         dt = time - self._last_time
         self._last_time = time
-        self._speed += (vx - self._speed) * min(1.0, dt / self.stride_time)
-        push = self.push_scale(time)
-        thigh_offset = g.swing_thigh_offset_deg * DEG
-        k, b = self._k, self._b
-        ctrl, kp, kd = self._ctrl, self._kp, self._kd
-        torso_torque = -(
-            g.torso_kp * k * (pitch - g.torso_lean_deg * DEG) + g.torso_kd * b * pitch_d
+        self._speed += (float(qvel_now[0]) - self._speed) * min(1.0, dt / self.stride_time)
+        hs, to = self.last_hs, self.last_to
+        _track(
+            time,
+            stance["r"],
+            stance["l"],
+            hs["r"],
+            hs["l"],
+            to["r"],
+            to["l"],
+            self.stride_time,
+            self.push_scale(time),
+            exo_torque[0],
+            exo_torque[1],
+            grf[0],
+            grf[1],
+            qpos_now,
+            qvel_now,
+            self._tables,
+            self._ff,
+            self._exo_sum,
+            self._exo_count,
+            self._gains,
+            self._out_ctrl,
+            self._out_bias,
         )
-        stride = self.stride_time
-        swing_hip_torque = 0.0
-        stance_sides = []
-        for i, side in enumerate(SIDES):
-            j = 3 + 3 * i
-            a = 3 * i
-            n = int(self.reference_phase(side, time) * PHASE_BINS)
-            if self.stance[side]:
-                stance_sides.append(i)
-                knee_kp, knee_kd = g.stance_knee_kp * k, g.stance_knee_kd * b
-                ankle_kp, ankle_kd = g.stance_ankle_kp * k, g.stance_ankle_kd * b
-                ctrl[a + 1] = knee_kp * self._knee[n]
-                # Plantarflexors pull only: the reflex unloading cannot turn the feedforward into
-                # a dorsiflexion moment.
-                own = push * self._ff_now[i][n] - self.reflex_unloading * exo_torque[i]
-                ctrl[a + 2] = ankle_kp * self._ankle[n] + (own if own < 0.0 else 0.0)
-                self._exo_sum[side][n] += exo_torque[i]
-                self._exo_count[side][n] += 1.0
-            else:
-                hip, knee = qpos[j], qpos[j + 1]
-                com_d = x - self._ankle_x(1 - i, qpos)
-                place = g.foot_cd * com_d + g.foot_cv * (vx - self.target_speed)
-                hip_ref = self._hip[n] + thigh_offset + place + pitch
-                hip_kp, hip_kd = g.swing_hip_kp * k, g.swing_hip_kd * b
-                ctrl[a] = hip_kp * hip_ref + hip_kd * (self._hip_d[n] / stride + pitch_d)
-                swing_hip_torque += ctrl[a] - hip_kp * hip - hip_kd * qvel[j]
-                kp[a], kd[a] = -hip_kp, -hip_kd
-                knee_kp, knee_kd = g.swing_knee_kp * k, g.swing_knee_kd * b
-                ctrl[a + 1] = knee_kp * self._knee[n] + knee_kd * self._knee_d[n] / stride
-                # The swing foot's pitch is held in the world frame, so the toe clears the floor
-                # whatever the shank does.
-                shank_world = hip - pitch - knee
-                ankle_kp, ankle_kd = g.swing_ankle_kp * k, g.swing_ankle_kd * b
-                ctrl[a + 2] = ankle_kp * (self._foot[n] - shank_world)
-            kp[a + 1], kd[a + 1] = -knee_kp, -knee_kd
-            kp[a + 2], kd[a + 2] = -ankle_kp, -ankle_kd
-        # Stance hips share the trunk torque by load and cancel the swing hip's reaction.
-        total = sum(grf[i] for i in stance_sides)
-        for i in stance_sides:
-            share = grf[i] / total if total > 1e-6 else 1.0 / len(stance_sides)
-            a = 3 * i
-            kp[a] = 0.0
-            kd[a] = 0.0
-            ctrl[a] = share * (torso_torque - swing_hip_torque)
-        self._out_ctrl[:6] = ctrl
-        self._out_bias[:6, 1] = kp
-        self._out_bias[:6, 2] = kd
 
-    def _ankle_x(self, leg: int, qpos: list[float]) -> float:
+    def _ankle_x(self, leg: int, qpos: np.ndarray) -> float:
         """Horizontal position of leg's (0 right, 1 left) ankle, from planar kinematics."""
-        j = 3 + 3 * leg
-        pitch = qpos[2]
-        thigh = qpos[j] - pitch
-        shank = thigh - qpos[j + 1]
-        return qpos[0] + self._thigh_len * math.sin(thigh) + self._shank_len * math.sin(shank)
+        return ankle_x(qpos, leg, self._thigh_len, self._shank_len)

@@ -1,36 +1,81 @@
 """Re-key the shipped landscapes after a code change that leaves the default physics as it was.
 
 The cache key (`sim.landscape.code_key`) hashes every physics module, so any edit there, even one
-that the default walker never runs (a second person model, an optional argument), makes the
-shipped landscapes stale, and re-measuring all of them takes an hour on 2 cores. This script
-re-measures the onset landscape and the surface of the subjects given, compares every number with
-the shipped file bit for bit, and only if all agree writes the new key into every shipped file:
+that the default walker never runs (a second person model, an optional argument) or one that only
+makes it faster, makes the shipped landscapes stale, and re-measuring all of them takes an hour
+on 2 cores. This script re-measures the onset landscape and the surface of the subjects given,
+compares every number bit for bit, and only if all agree writes the new key into every shipped
+file. It compares with one of two things:
 
-    python experiments/landscapes/rekey.py --subjects 0 7     # both persons' landscapes
+    python experiments/landscapes/rekey.py --subjects 0 7          # the shipped files
+    python experiments/landscapes/rekey.py --against HEAD~1 --subjects 20
 
-The simulation is deterministic, so a change that alters the physics of any subject shows in
-these; where one differs, nothing is written and the landscapes must be shipped again
-(`ship.py`). Deterministic on one machine and one set of library builds, that is: on the
-container of 2026-12-20 (AVX2 without AVX-512, numpy 2.4.6, numba 0.68.1) the unchanged code
-measured subject 0's reflex landscape within 0.01 W/kg of the shipped one and subject 16's
-tracking landscape differently too, not bit for bit, as another CPU's vector code or another
-build rounds differently and a walk parts from the shipped one. There this script refuses.
-Subjects walking with gains of their own (`sim.calibration`) are left to
+The first compares with the shipped files themselves. That holds on one machine and one set of
+library builds only: on the container of 2026-12-20 (AVX2 without AVX-512, numpy 2.4.6, numba
+0.68.1) the unchanged code measured subject 0's reflex landscape within 0.01 W/kg of the shipped
+one and subject 16's tracking landscape differently too, not bit for bit, as another CPU's vector
+code or another build rounds differently and a walk parts from the shipped one. There it refuses.
+
+The second, `--against REV`, compares with the code of git revision REV measured on this machine
+(a worktree of REV, in a second process beside this one): the question is then whether the two
+codes walk alike, which every machine answers. Where they do, each shipped file whose key was
+current at REV, and each shipped calibration (`sim.calibration`) current at REV, takes the
+present key; the files stale at REV already are named and left alone. The calibrated subjects
+are re-keyed with the rest, because a calibration's search walks the same physics, but cannot
+be the ones measured here (at REV they walk their calibration, here the shared gains until it
+is re-keyed).
+
+In the first mode, subjects walking with gains of their own (`sim.calibration`) are left to
 ``ship.py --only``: their key holds their gains, and the subjects checked here must not be among
 them.
 """
 
 import argparse
 import json
+import os
+import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 # ship.py, beside this script (on the path when it is run).
 from ship import PACKAGE_DIR, shipped_files
 
 from bilo import records
-from sim import landscape
+from sim import calibration, landscape
 from sim.landscape import Config, LandscapeConfig, Measured, SurfaceConfig
 from sim.subjects import subject
+
+REPO = PACKAGE_DIR.parents[1]
+# Run by the interpreter of this process inside the worktree of REV (the code there, on
+# PYTHONPATH, ahead of the installed package): measures what it is asked and reports the keys
+# that REV's code gives the shipped files and calibrations.
+AT_REVISION = """
+import json, sys
+from importlib import resources
+import sim
+from sim import calibration, landscape
+from sim.landscape import LandscapeConfig, SurfaceConfig
+from sim.subjects import subject
+persons, subjects, shipped, tree = json.loads(sys.argv[1])
+for package in ("sim", "sim.models"):
+    found = str(resources.files(package))
+    if not found.startswith(tree):
+        sys.exit(f"{package} was imported from {found}, not from the worktree {tree}")
+out = {"calibration_key": calibration.key(), "measured": {}, "keys": {}}
+for person in persons:
+    walks = LandscapeConfig(person=person)
+    for config in (walks, SurfaceConfig(walks=walks)):
+        for number in subjects:
+            if isinstance(config, SurfaceConfig):
+                measured = landscape.compute_surface(subject(number), config)
+            else:
+                measured = landscape.compute(subject(number), config)
+            out["measured"][landscape.file_name(number, config)] = measured.to_json()
+        for number in shipped:
+            out["keys"][landscape.file_name(number, config)] = landscape.code_key(config, number)
+json.dump(out, sys.stdout)
+"""
 
 
 def _without_key(data: dict[str, object]) -> dict[str, object]:
@@ -43,25 +88,26 @@ def _measure(number: int, config: Config) -> Measured:
     return landscape.compute(subject(number), config)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--subjects", type=int, nargs="+", default=[0, 7])
-    parser.add_argument(
-        "--persons", nargs="+", choices=("tracking", "reflex"), default=["tracking", "reflex"]
-    )
-    args = parser.parse_args()
+def _fresh(number: int, config: Config) -> dict[str, object]:
+    """A measurement as the shipped files hold it: a round trip through JSON, key left out."""
+    return _without_key(json.loads(json.dumps(_measure(number, config).to_json())))
+
+
+def _configs(persons: list[str]) -> list[Config]:
     configs: list[Config] = []
-    for person in args.persons:
+    for person in persons:
         walks = LandscapeConfig(person=person)
         configs += [walks, SurfaceConfig(walks=walks)]
+    return configs
+
+
+def against_shipped(persons: list[str], subjects: list[int]) -> int:
+    configs = _configs(persons)
     # Every file checked before any is re-keyed.
     for config in configs:
-        for number in args.subjects:
+        for number in subjects:
             path = PACKAGE_DIR / landscape.file_name(number, config)
-            shipped = json.loads(path.read_text())
-            # A round trip through JSON, as the shipped file was written.
-            fresh = json.loads(json.dumps(_measure(number, config).to_json()))
-            if _without_key(fresh) != _without_key(shipped):
+            if _fresh(number, config) != _without_key(json.loads(path.read_text())):
                 print(f"{path.name}: differs from a fresh measurement; ship again", file=sys.stderr)
                 return 1
             print(f"{path.name}: identical to a fresh measurement")
@@ -81,9 +127,105 @@ def main() -> int:
         kind = landscape.file_name(0, config).removesuffix("-0000.json")
         print(f"{done} {kind} files now carry key {shared}")
     if stale:
-        subjects = " ".join(str(n) for n in sorted(stale))
-        print(f"calibrated subjects, not re-keyed: ship.py --only {subjects}", file=sys.stderr)
+        subjects_left = " ".join(str(n) for n in sorted(stale))
+        print(f"calibrated subjects, not re-keyed: ship.py --only {subjects_left}", file=sys.stderr)
     return 0
+
+
+def against_revision(revision: str, persons: list[str], subjects: list[int]) -> int:
+    configs = _configs(persons)
+    calibrations = PACKAGE_DIR.parent / calibration.SHIPPED
+    calibrated = [n for n in subjects if (calibrations / calibration.file_name(n)).is_file()]
+    if calibrated and "tracking" in persons:
+        print(
+            f"subjects {calibrated} have calibrations of their own: measure others", file=sys.stderr
+        )
+        return 2
+    shipped = sorted(
+        {json.loads(path.read_text())["subject"] for c in configs for path in shipped_files(c)}
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), revision],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            # The installed package maps sim.models to models/ (pyproject.toml); the worktree's
+            # own, on PYTHONPATH, finds it through this link.
+            (tree / "sim" / "models").symlink_to(tree / "models")
+            request = json.dumps([persons, subjects, shipped, str(tree)])
+            old = subprocess.Popen(
+                [sys.executable, "-c", AT_REVISION, request],
+                cwd=tree,
+                env={**os.environ, "PYTHONPATH": str(tree)},
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            # Measured here meanwhile: the two processes take a core each.
+            fresh = {landscape.file_name(n, c): _fresh(n, c) for c in configs for n in subjects}
+            out, _ = old.communicate()
+        finally:
+            subprocess.run(
+                ["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=True
+            )
+    if old.returncode != 0:
+        print(f"measuring at {revision} failed (exit {old.returncode})", file=sys.stderr)
+        return 1
+    before = json.loads(out)
+    for name, measured in fresh.items():
+        if measured != _without_key(before["measured"][name]):
+            print(
+                f"{name}: the code at {revision} measures it otherwise; ship again", file=sys.stderr
+            )
+            return 1
+        print(f"{name}: identical to the measurement at {revision}")
+    left: list[str] = []
+    if "tracking" in persons:
+        done = 0
+        for path in sorted(calibrations.glob("subject-*.json")):
+            data = json.loads(path.read_text())
+            if data["key"] != before["calibration_key"]:
+                left.append(path.name)
+                continue
+            data["key"] = calibration.key()
+            records.write_json(path, data)
+            done += 1
+        print(f"{done} calibrations now carry key {calibration.key()}")
+    # After the calibrations: a calibrated subject's key holds the gains it now finds.
+    for config in configs:
+        done = 0
+        for path in shipped_files(config):
+            data = json.loads(path.read_text())
+            if data["key"] != before["keys"][path.name]:
+                left.append(path.name)
+                continue
+            data["key"] = landscape.code_key(config, data["subject"])
+            records.write_json(path, data)
+            done += 1
+        kind = landscape.file_name(0, config).removesuffix("-0000.json")
+        print(f"{done} {kind} files re-keyed")
+    if left:
+        print(f"stale at {revision} already, left alone: {' '.join(left)}", file=sys.stderr)
+    return 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--subjects", type=int, nargs="+", default=[0, 7])
+    parser.add_argument(
+        "--persons", nargs="+", choices=("tracking", "reflex"), default=["tracking", "reflex"]
+    )
+    parser.add_argument(
+        "--against",
+        metavar="REV",
+        help="compare with the code of this git revision on this machine, not the shipped files",
+    )
+    args = parser.parse_args()
+    if args.against is not None:
+        return against_revision(args.against, args.persons, args.subjects)
+    return against_shipped(args.persons, args.subjects)
 
 
 if __name__ == "__main__":
