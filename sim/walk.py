@@ -22,8 +22,10 @@ from sim.walker import PersonKind, Walker, WalkerConfig
 
 ExoMode = Literal["none", "unpowered", "powered"]
 TICKS_PER_CHUNK = 250
-# One bare burst per this many chunks of walking: 10% more wall time, not counted as the walk's.
-BARE_EVERY_CHUNKS = 10
+# One bare burst of this many control ticks after each chunk of walking, after a few untimed
+# ones: 12% more wall time, not counted as the walk's.
+BARE_BURST_TICKS = TICKS_PER_CHUNK // 10
+BARE_WARMUP_TICKS = 5
 # `switch` walks in chunks of 0.2 s (tracking person), so a switch lands within one chunk.
 SWITCH_TICKS = 25
 SWITCH_WARMUP_S = 20.0
@@ -74,31 +76,39 @@ class WalkConfig:
 class BareClock:
     """Times plain `mj_step` of the walker's model on the walk's own states, beside the walk.
 
-    Every `every` chunks of walking, a scratch copy of the walker's present state steps one
-    chunk's worth of physics steps with nothing else, batched as the walk batches them. Timing
-    bare stepping on the states the walk passes through (contacts, a loaded or swinging leg)
-    and in short bursts spread over the walk, rather than once from the start pose, lets both
-    figures see the same machine: a single burst at the start, on a body that then fell and lay
-    on the floor, gave ratios that scattered from 0.4 to 0.9 between identical walks.
+    After every chunk of walking, a scratch copy of the walker's present state steps `ticks`
+    control ticks' worth of physics steps with nothing else, batched as the walk batches them.
+    Timing bare stepping on the states the walk passes through (contacts, a loaded or swinging
+    leg) and in short bursts spread over the walk, rather than once from the start pose, lets
+    both figures see the same machine: a single burst at the start, on a body that then fell and
+    lay on the floor, gave ratios that scattered from 0.4 to 0.9 between identical walks. Short
+    bursts after every chunk rather than a chunk-long one after every tenth: on the shared
+    containers of 2026-12-20, whose speed drifted by a third within seconds, one-minute walks
+    with ten times fewer bursts gave ratios from 0.54 to 0.69 between identical walks. Each
+    burst first steps `BARE_WARMUP_TICKS` ticks untimed, because a burst's first steps run on
+    cold caches: timed from the first, 25-tick bursts read 8% slower than the steady rate (and
+    a ratio so much higher); warmed, their median came within 2% of that of chunk-long bursts.
     """
 
-    def __init__(self, walker: Walker, every: int = BARE_EVERY_CHUNKS) -> None:
+    def __init__(self, walker: Walker, ticks: int = BARE_BURST_TICKS) -> None:
         self._walker = walker
         self._scratch = mujoco.MjData(walker.model)
-        self._every = every
-        self._chunks = 0
+        self._ticks = ticks
         self.steps = 0
+        # Timed bare stepping, and all the time the bursts took (their warm-up and copying too),
+        # which is not the walk's.
         self.seconds = 0.0
+        self.spent_s = 0.0
 
     def chunk_done(self) -> None:
-        """Call after each chunk of walking; times a burst every `every` chunks."""
-        self._chunks += 1
-        if self._chunks % self._every == 0 and not self._walker.fell:
+        """Call after each chunk of walking; times a burst unless the walker fell."""
+        if not self._walker.fell:
             self.burst()
 
     def burst(self) -> None:
         walker, scratch = self._walker, self._scratch
         model, data = walker.model, walker.data
+        start = time.perf_counter()
         scratch.time = data.time
         scratch.qpos[:] = data.qpos
         scratch.qvel[:] = data.qvel
@@ -107,11 +117,15 @@ class BareClock:
         # The solver's warm start too, or its first steps would iterate more than the walk's.
         scratch.qacc_warmstart[:] = data.qacc_warmstart
         substeps = walker.config.ticks
-        begin = time.perf_counter()
-        for _ in range(TICKS_PER_CHUNK):
+        for _ in range(BARE_WARMUP_TICKS):
             mujoco.mj_step(model, scratch, nstep=substeps)
-        self.seconds += time.perf_counter() - begin
-        self.steps += TICKS_PER_CHUNK * substeps
+        begin = time.perf_counter()
+        for _ in range(self._ticks):
+            mujoco.mj_step(model, scratch, nstep=substeps)
+        end = time.perf_counter()
+        self.seconds += end - begin
+        self.spent_s += end - start
+        self.steps += self._ticks * substeps
 
     @property
     def steps_per_s(self) -> float:
@@ -146,7 +160,7 @@ def walk(
     if bare.steps == 0:
         # A walk shorter than a burst's spacing (or one that fell early) still gets a figure.
         bare.burst()
-    wall = time.perf_counter() - begin - bare.seconds
+    wall = time.perf_counter() - begin - bare.spent_s
     if progress is not None:
         progress.finish()
     scored = summarize(walker.gait.window(start_t), mass)

@@ -225,7 +225,10 @@ class Walker:
     def step(self, ticks: int = 1) -> None:
         """Advance `ticks` control ticks (each `config.substeps` physics steps)."""
         m, d = self.model, self.data
-        person, plates = self.person, self.plates
+        person, plates, gait, metabolics = self.person, self.plates, self.gait, self.metabolics
+        # MuJoCo's arrays, as views made once: each attribute read of MjData makes a new one.
+        qpos, qvel, force = d.qpos, d.qvel, d.actuator_force[:6]
+        joint_velocity = qvel[3:9]
         substeps = self.config.ticks
         dt = self.tick_s
         device = self.device
@@ -239,8 +242,8 @@ class Walker:
             if self.fell:
                 return
             events = plates.update(d)
-            self.gait.events(events)
-            if d.qpos[1] < fall_z:
+            gait.events(events)
+            if qpos[1] < fall_z:
                 self.fell = True
                 return
             time = float(d.time)
@@ -248,16 +251,16 @@ class Walker:
                 device.events(events)
                 device.update(time)
                 exo = device.torque
-            person.control(time, d.qpos, d.qvel, plates.forces, events, exo)
-            torques = d.actuator_force[:6].tolist()
-            velocities = d.qvel[3:9].tolist()
+            person.control(time, qpos, qvel, plates.forces, events, exo)
+            torques = force.tolist()
+            velocities = joint_velocity.tolist()
             stance = person.stance
             late = (
                 stance["r"] and person.phase("r", time) >= LATE_STANCE,
                 stance["l"] and person.phase("l", time) >= LATE_STANCE,
             )
-            self.gait.sample(dt, torques, velocities, exo, late)
-            self.metabolic_power_w = self.metabolics.sample(
+            gait.sample(dt, torques, velocities, exo, late)
+            self.metabolic_power_w = metabolics.sample(
                 dt, torques, velocities, person.fibre_power()
             )
             mujoco.mj_step(m, d, nstep=substeps)

@@ -10,7 +10,7 @@ import pytest
 from bilo.errors import ConfigError
 from sim.eventcheck import check_events
 from sim.subjects import subject
-from sim.walk import TICKS_PER_CHUNK, BareClock, WalkConfig, push, walk
+from sim.walk import BARE_BURST_TICKS, BareClock, WalkConfig, push, walk
 from sim.walker import Walker
 
 pytestmark = pytest.mark.slow
@@ -29,16 +29,16 @@ def test_force_plate_events_match_true_contact_changes() -> None:
     assert check.blips <= 0.5 * check.true_events
 
 
-def test_bare_clock_steps_a_copy_of_the_walk_every_few_chunks() -> None:
+def test_bare_clock_steps_a_copy_of_the_walk_after_each_chunk() -> None:
     walker = Walker(subject(0))
     walker.step(100)
     qpos, qvel, time = walker.data.qpos.copy(), walker.data.qvel.copy(), walker.time
-    clock = BareClock(walker, every=2)
+    clock = BareClock(walker)
     clock.chunk_done()
-    assert clock.steps == 0
+    assert clock.steps == BARE_BURST_TICKS * walker.config.ticks
     clock.chunk_done()
-    assert clock.steps == TICKS_PER_CHUNK * walker.config.ticks
-    assert clock.seconds > 0.0
+    assert clock.steps == 2 * BARE_BURST_TICKS * walker.config.ticks
+    assert clock.spent_s > clock.seconds > 0.0
     # The burst stepped its own copy: the walk is where it was.
     np.testing.assert_array_equal(walker.data.qpos, qpos)
     np.testing.assert_array_equal(walker.data.qvel, qvel)
@@ -56,18 +56,6 @@ def test_short_walk_does_not_fall_and_runs_fast(minute_walk: dict) -> None:
     assert minute_walk["strides"] > 40
     assert 1.05 <= minute_walk["speed_mps"] <= 1.25
     assert minute_walk["realtime_factor"] >= 60.0
-    # A regression floor below every machine measured (0.42-0.59 of bare stepping): the loop's
-    # Python costs as much as the physics, and a change that doubled it would fall below this.
-    assert minute_walk["steps_per_s"] >= 0.35 * minute_walk["bare_steps_per_s"]
-
-
-@pytest.mark.xfail(
-    strict=False,
-    reason="not met on every machine: the walking loop ran at 0.56-0.59 of bare mj_step on "
-    "the containers up to 2026-12-19 but at 0.42-0.50 on the AVX2 containers of 2026-12-20 "
-    "(CI included), experiments/walk_benchmark/README.md",
-)
-def test_short_walk_runs_at_half_the_speed_of_bare_stepping(minute_walk: dict) -> None:
     assert minute_walk["steps_per_s"] >= 0.5 * minute_walk["bare_steps_per_s"]
 
 
