@@ -227,7 +227,9 @@ class Walker:
     def step(self, ticks: int = 1) -> None:
         """Advance `ticks` control ticks (each `config.substeps` physics steps)."""
         m, d = self.model, self.data
-        person, plates = self.person, self.plates
+        person, plates, gait, metabolics = self.person, self.plates, self.gait, self.metabolics
+        # MuJoCo's arrays, as views made once: each attribute read of MjData makes a new one.
+        qpos, qvel = d.qpos, d.qvel
         substeps = self.config.ticks
         dt = self.tick_s
         device = self.device
@@ -242,8 +244,8 @@ class Walker:
             if self.fell:
                 return
             events = plates.update(d)
-            self.gait.events(events)
-            if d.qpos[1] < fall_z:
+            gait.events(events)
+            if qpos[1] < fall_z:
                 self.fell = True
                 return
             time = float(d.time)
@@ -251,7 +253,7 @@ class Walker:
                 device.events(events)
                 device.update(time)
                 exo = device.torque
-            person.control(time, d.qpos, d.qvel, plates.forces, events, exo)
+            person.control(time, qpos, qvel, plates.forces, events, exo)
             stance = person.stance
             late = (
                 stance["r"] and person.phase("r", time) >= LATE_STANCE,
@@ -265,7 +267,7 @@ class Walker:
                 self.diverged = True
                 return
             torques, powers = meter.torques(), meter.powers()
-            self.gait.sample(dt, torques, powers, exo, late)
-            self.metabolic_power_w = self.metabolics.sample(
+            gait.sample(dt, torques, powers, exo, late)
+            self.metabolic_power_w = metabolics.sample(
                 dt, torques, powers, person.fibre_power()
             )
