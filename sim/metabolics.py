@@ -35,6 +35,9 @@ where a walker's cost goes is the first thing to look at when it costs more than
 
 from dataclasses import dataclass
 
+import numba
+import numpy as np
+
 from bilo.validation import check_range
 from sim.body import JOINTS
 
@@ -71,6 +74,58 @@ class MetabolicConfig:
         )
 
 
+# Entries of `MetabolicModel._state`: the window's totals, then each joint's share of the work
+# term (hip, knee, ankle; right then left), then the tendons' stored energy (right, left), J, s.
+ENERGY, RAW_ENERGY, DURATION = range(3)
+JOINT_ENERGY = 3
+TENDON_ENERGY = JOINT_ENERGY + 6
+STATE_SIZE = TENDON_ENERGY + 2
+
+
+# Compiled because it runs every control tick: in Python it took about 3.6 us a tick, 4% of the
+# walker's time (2026-12-20); the state travels as one array, numba's dispatcher taking about
+# 70 ns per argument.
+@numba.njit(cache=True)
+def _charge(
+    dt: float,
+    torques: np.ndarray,
+    powers: np.ndarray,
+    fibres: bool,
+    fibre_positive: float,
+    fibre_negative: float,
+    inv_pos: float,
+    inv_neg: float,
+    stiffness: float,
+    standing_w: float,
+    state: np.ndarray,
+) -> float:
+    """One tick of `MetabolicModel.sample`: adds to `state`, returns the tick's gross power."""
+    cost = 0.0
+    raw = 0.0
+    if fibres:
+        cost = (fibre_positive * inv_pos + fibre_negative * inv_neg) * dt
+    for j in range(6):
+        work = powers[j] * dt
+        raw += work * inv_pos if work > 0 else -work * inv_neg
+        if fibres:
+            continue
+        if j == ANKLE_INDICES[0] or j == ANKLE_INDICES[1]:
+            side = 0 if j == ANKLE_INDICES[0] else 1
+            # The ankle is dorsiflexion-positive: the tendon carries plantarflexion moments.
+            tension = -torques[j] if torques[j] < 0 else 0.0
+            stored = 0.5 * tension * tension / stiffness
+            # The unit's work on the joint is the fibres' work less what the tendon kept.
+            work += stored - state[TENDON_ENERGY + side]
+            state[TENDON_ENERGY + side] = stored
+        charged = work * inv_pos if work > 0 else -work * inv_neg
+        cost += charged
+        state[JOINT_ENERGY + j] += charged
+    state[ENERGY] += cost + standing_w * dt
+    state[RAW_ENERGY] += raw + standing_w * dt
+    state[DURATION] += dt
+    return standing_w + cost / dt
+
+
 class MetabolicModel:
     """Integrates metabolic energy tick by tick; `sample` returns the tick's mean gross power."""
 
@@ -78,64 +133,69 @@ class MetabolicModel:
         self.config = config or MetabolicConfig()
         self.mass = mass_kg
         self._k = self.config.tendon_stiffness_nm_per_rad_per_kg * mass_kg
-        self._tendon_energy = [0.0, 0.0]
+        self._inv_pos = 1.0 / self.config.eta_positive
+        self._inv_neg = 1.0 / self.config.eta_negative
         self.standing_w = self.config.standing_w_per_kg * mass_kg
-        self.energy_j = 0.0
-        self.raw_energy_j = 0.0
-        self.duration_s = 0.0
-        # Each joint's share of the work term (hip, knee, ankle; right then left), J.
-        self.joint_energy_j = [0.0] * 6
+        self._state = np.zeros(STATE_SIZE)
         self._fibres_charged = False
+
+    @property
+    def energy_j(self) -> float:
+        """Metabolic energy of the window (gross), J."""
+        return float(self._state[ENERGY])
+
+    @property
+    def raw_energy_j(self) -> float:
+        """The same on rigid joints throughout (module docstring), J."""
+        return float(self._state[RAW_ENERGY])
+
+    @property
+    def duration_s(self) -> float:
+        """The window's length, s."""
+        return float(self._state[DURATION])
+
+    @property
+    def joint_energy_j(self) -> list[float]:
+        """Each joint's share of the window's work term (hip, knee, ankle; right then left), J."""
+        return self._state[JOINT_ENERGY:TENDON_ENERGY].tolist()
 
     def reset_totals(self) -> None:
         """Start a new averaging window (keeps the tendons' stored energy)."""
-        self.energy_j = 0.0
-        self.raw_energy_j = 0.0
-        self.duration_s = 0.0
-        self.joint_energy_j = [0.0] * 6
+        self._state[:TENDON_ENERGY] = 0.0
         self._fibres_charged = False
 
     def sample(
         self,
         dt: float,
-        torques: list[float],
-        powers: list[float],
+        torques: np.ndarray,
+        powers: np.ndarray,
         fibres: tuple[float, float] | None = None,
     ) -> float:
         """Charge one tick of the person's joint torques (N m) and powers (W), each the mean over
-        the tick (`sim.meter`); returns the tick's mean gross power, W.
+        the tick (`sim.meter`), as arrays of 6 in the order of `Walker.joint_angles`; returns
+        the tick's mean gross power, W.
 
         `fibres`: for a person made of muscles, its fibres' positive and negative power (W, both
         >= 0; `Person.fibre_power`), charged in place of the joints' work (module docstring).
         """
-        inv_pos = 1.0 / self.config.eta_positive
-        inv_neg = 1.0 / self.config.eta_negative
-        cost = 0.0
-        raw = 0.0
-        if fibres is not None:
-            cost = (fibres[0] * inv_pos + fibres[1] * inv_neg) * dt
+        if fibres is None:
+            positive = negative = 0.0
+        else:
+            positive, negative = fibres
             self._fibres_charged = True
-        joint_energy = self.joint_energy_j
-        for j in range(6):
-            work = powers[j] * dt
-            raw += work * inv_pos if work > 0 else -work * inv_neg
-            if fibres is not None:
-                continue
-            if j in ANKLE_INDICES:
-                side = 0 if j == 2 else 1
-                # The ankle is dorsiflexion-positive: the tendon carries plantarflexion moments.
-                tension = -torques[j] if torques[j] < 0 else 0.0
-                stored = 0.5 * tension * tension / self._k
-                # The unit's work on the joint is the fibres' work less what the tendon kept.
-                work += stored - self._tendon_energy[side]
-                self._tendon_energy[side] = stored
-            charged = work * inv_pos if work > 0 else -work * inv_neg
-            cost += charged
-            joint_energy[j] += charged
-        self.energy_j += cost + self.standing_w * dt
-        self.raw_energy_j += raw + self.standing_w * dt
-        self.duration_s += dt
-        return self.standing_w + cost / dt
+        return _charge(
+            dt,
+            torques,
+            powers,
+            fibres is not None,
+            positive,
+            negative,
+            self._inv_pos,
+            self._inv_neg,
+            self._k,
+            self.standing_w,
+            self._state,
+        )
 
     def gross_w_per_kg(self) -> float:
         return self.energy_j / self.duration_s / self.mass

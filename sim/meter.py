@@ -72,8 +72,10 @@ def _advance(
     start: np.ndarray,
     work: np.ndarray,
     impulse: np.ndarray,
+    means: np.ndarray,
 ) -> None:
-    """`steps` calls of mj_step, summing each person joint's work (J) and impulse (N m s)."""
+    """`steps` calls of mj_step, summing each person joint's work (J) and impulse (N m s), and
+    (for steps > 0) their means over the steps into `means`: torques (N m), then powers (W)."""
     n = work.shape[0]
     for j in range(n):
         work[j] = 0.0
@@ -89,6 +91,11 @@ def _advance(
                 f += minus_kd[j] * (v - start[j])
             work[j] += f * v * h
             impulse[j] += f * h
+    if steps > 0:
+        duration = steps * h
+        for j in range(n):
+            means[0, j] = impulse[j] / duration
+            means[1, j] = work[j] / duration
 
 
 class JointMeter:
@@ -96,8 +103,8 @@ class JointMeter:
 
     Actuator i (i < `actuators`) must be a joint actuator with an affine bias on the hinge of
     degree of freedom `first_dof + i`; the defaults are the walker's person: hip, knee, ankle of
-    the right then the left leg. After `advance(n)`, `torques()` are the mean joint torques over
-    those n steps (N m) and `powers()` the mean joint powers (W).
+    the right then the left leg. After `advance(n)` (n > 0), `torques` holds the mean joint
+    torques over those n steps (N m) and `powers` the mean joint powers (W), rows of `means`.
     """
 
     def __init__(
@@ -133,7 +140,8 @@ class JointMeter:
         self._start = np.empty(actuators)
         self.work = np.zeros(actuators)
         self.impulse = np.zeros(actuators)
-        self._duration = 0.0
+        self.means = np.zeros((2, actuators))
+        self.torques, self.powers = self.means
         # Compiles the kernel here, outside any timed walk; zero steps leave the state alone.
         self.advance(0)
 
@@ -152,15 +160,5 @@ class JointMeter:
             self._start,
             self.work,
             self.impulse,
+            self.means,
         )
-        self._duration = steps * self._h
-
-    def torques(self) -> list[float]:
-        """Mean torque of each metered joint over the last `advance` (of at least one step),
-        N m."""
-        return (self.impulse / self._duration).tolist()
-
-    def powers(self) -> list[float]:
-        """Mean power of each metered joint over the last `advance` (of at least one step),
-        W."""
-        return (self.work / self._duration).tolist()

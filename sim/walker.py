@@ -266,8 +266,9 @@ class Walker:
                 self.fell = True
                 self.diverged = True
                 return
-            torques, powers = meter.torques(), meter.powers()
+            # Lists for the gait recorder's Python, arrays for the metabolic model's kernel.
+            torques, powers = meter.means.tolist()
             gait.sample(dt, torques, powers, exo, late)
             self.metabolic_power_w = metabolics.sample(
-                dt, torques, powers, person.fibre_power()
+                dt, meter.torques, meter.powers, person.fibre_power()
             )

@@ -59,7 +59,7 @@ def test_the_actuator_work_balances_the_rotors_energy_and_its_damping() -> None:
         inertia = float(data.M[0])
         dissipated += 0.3 * data.qvel[0] ** 2 * model.opt.timestep
         dissipated += 0.5 * inertia * (data.qvel[0] - before) ** 2
-        clamped += abs(meter.torques()[0]) == 4.0
+        clamped += abs(meter.torques[0]) == 4.0
     change = _energy(model, data) - start
     assert abs(work) > 1.0
     assert work == pytest.approx(change + dissipated, rel=1e-9)
