@@ -158,7 +158,7 @@ def walk(
     walker.metabolics.reset_totals()
     _advance(walker, total, bare, progress, total, recorder)
     if bare.steps == 0:
-        # A walk shorter than a burst's spacing (or one that fell early) still gets a figure.
+        # A walk shorter than one chunk (or one that fell in its first) still gets a figure.
         bare.burst()
     wall = time.perf_counter() - begin - bare.spent_s
     if progress is not None:
