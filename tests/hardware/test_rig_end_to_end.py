@@ -95,13 +95,12 @@ def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp
     )
     assert [r["evaluated"] for r in rows_hw] == [r["evaluated"] for r in rows_direct]
     assert hw["steps"] == direct["steps"] and hw["completed"]
-    # The 200-subject analytic study's 95th percentile of |p_final - p_optimum| for one run is
-    # 0.158 (experiments/analytic_validation): one run is held to that bound, from the best
-    # setting it may reach (this subject's optimum, 0.13, lies below the safety bounds).
+    # Where the session ends is the optimizer's business (the surrogate study in
+    # tests/simulation/test_session_sim.py holds its convergence over 48 runs); here it must end
+    # where the direct loop ends, within the board's 4 decimals, and inside the safety bounds.
+    assert hw["p_final"] == pytest.approx(direct["p_final"], abs=2e-4)
     bounds = search_bounds(RunSpec())
-    low, high = bounds.low[0], bounds.high[0]
-    reachable = min(max(direct["p_optimum"], low), high)
-    assert abs(hw["p_final"] - reachable) <= 0.16
+    assert bounds.low[0] <= hw["p_final"] <= bounds.high[0]
     assert emu.board_mode is proto.BoardMode.UNPOWERED
 
 

@@ -75,7 +75,7 @@ def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met yet: net metabolic power 6.9-7.7 W/kg for subjects 0-7 (60-min benchmark)",
+    reason="not met yet: net metabolic power 7.4-8.5 W/kg for subjects 0-7 (60-min benchmark)",
 )
 def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
@@ -91,10 +91,31 @@ def test_where_the_work_goes_adds_up(minute_walk: dict) -> None:
     negative = sum(w["stance_negative"] + w["swing_negative"] for w in work.values())
     raw = 2.0 * (positive / 0.25 + negative / 1.2) / minute_walk["stride_time_s"]
     assert raw == pytest.approx(minute_walk["metabolic_raw_rigid_net_w_per_kg"], rel=0.03)
-    # As in people (Winter 1991): the ankle's positive work is its push-off, in stance, and the
-    # swing knee absorbs.
+    # As in people (Winter 1991): the ankle's positive work is its push-off, in stance.
     assert work["ankle"]["stance_positive"] > 10.0 * work["ankle"]["swing_positive"]
-    assert work["knee"]["swing_negative"] > 10.0 * work["knee"]["swing_positive"]
+
+
+# Subject 5's swing knee, metered (sim/meter.py), does 0.045 J/kg of positive work per stride
+# against 0.21 absorbed (subject 0: 0.019 against 0.21): its PD drives the shank forward in
+# early swing where a person's knee only brakes it. A fault of the walker, not of the meter.
+@pytest.mark.parametrize(
+    "minute_walk",
+    [
+        0,
+        pytest.param(
+            5,
+            marks=pytest.mark.xfail(
+                strict=True, reason="subject 5's swing knee does positive work (0.045 J/kg)"
+            ),
+        ),
+    ],
+    indirect=True,
+)
+def test_swing_knee_absorbs(minute_walk: dict) -> None:
+    # Winter (1991): the knee's swing work is the braking of the shank, before and after
+    # mid-swing.
+    knee = minute_walk["joint_work_j_per_kg_per_stride"]["knee"]
+    assert knee["swing_negative"] > 10.0 * knee["swing_positive"]
 
 
 def test_walking_speed_does_not_drift() -> None:
