@@ -8,7 +8,10 @@ occasional outlier breaths, and breaths can go missing (the cart reports nothing
 reported breath's interval spans the gap).
 
 SNR convention: SNR = (gross metabolic power of unpowered walking) / (noise SD). Breath-by-breath
-noise is roughly independent of the metabolic rate (physiology.md), so one SD per subject.
+noise is roughly independent of the metabolic rate (physiology.md), so one SD per subject. The
+SNR of about 4 is a person's figure; a simulated body whose gross cost is not a person's gets
+the noise a person's cart reading would carry (`PERSON_UNPOWERED_NET_W_PER_KG`), not a noise
+that grows with its own cost.
 """
 
 from collections.abc import Callable, Mapping
@@ -23,6 +26,11 @@ from bilo.sensor import step
 from bilo.validation import check_range, split_known
 
 NOISE_KINDS = ("gaussian", "student-t")
+#: A person's net metabolic power walking in the seed's device worn unpowered (W/kg): the seed's
+#: landscapes fall 0.80 W/kg from their highest cost, 19.6% of it (Table II), so about 4.1; with
+#: a standing cost of about 1.4, a gross cost of about 5.5 W/kg and at SNR 4 a noise SD of about
+#: 1.4 W/kg (the analytic backend's subjects alike).
+PERSON_UNPOWERED_NET_W_PER_KG = 0.80 / 0.196
 #: The fields of `BreathSettings` a user may set as backend options (`--backend-opt`). Tau
 #: belongs to the subject; `noise_sd` replaces the SD the subject's SNR gives (`subject_breathing`).
 OPTIONS = (
@@ -148,9 +156,7 @@ def subject_breathing(tau_s: float, noise_sd: float, options: Mapping[str, Any])
     user's `OPTIONS` on top.
 
     An option `noise_sd` (W/kg) replaces the subject's own: a cart noisier or quieter than the
-    SNR convention makes it, e.g. the seed's absolute noise on a subject whose gross cost differs:
-    about 1.4 W/kg, a gross cost of about 5.5 W/kg at SNR 4 (net 4.1 W/kg, as the seed's
-    landscapes are 0.80 W/kg or 19.6% deep, plus standing).
+    SNR convention makes it.
     """
     return BreathSettings(tau_s=tau_s, **{"noise_sd": noise_sd, **options})
 

@@ -38,7 +38,13 @@ from bilo.backend import (
     Setting,
     SubjectInfo,
 )
-from bilo.breath import BreathSensor, BreathSettings, split_options, subject_breathing
+from bilo.breath import (
+    PERSON_UNPOWERED_NET_W_PER_KG,
+    BreathSensor,
+    BreathSettings,
+    split_options,
+    subject_breathing,
+)
 from bilo.errors import ConfigError, RunError
 from bilo.parameters import check_setting, require_parameters
 from sim import landscape
@@ -189,8 +195,14 @@ class SimBackend(Backend):
 
 
 def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) -> BreathSettings:
-    """The subject's breath model: its tau, noise SD from its SNR, plus the user's options."""
-    gross = terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg
+    """The subject's breath model: its tau, noise SD from its SNR, plus the user's options.
+
+    The SNR is applied to a person's gross cost (standing plus
+    `bilo.breath.PERSON_UNPOWERED_NET_W_PER_KG`), not to the walker's: the walker's net cost is
+    about twice a person's (its controller does twice a person's joint work), and a cart's
+    breath-to-breath noise does not grow with the metabolic rate (physiology.md).
+    """
+    gross = terrain.standing_w_per_kg + PERSON_UNPOWERED_NET_W_PER_KG
     return subject_breathing(subject.tau_s, gross / subject.snr, options)
 
 

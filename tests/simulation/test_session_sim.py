@@ -36,7 +36,7 @@ def test_a_short_sim_run_end_to_end(tmp_path, capsys):
 @pytest.mark.slow
 def test_surrogate_study_converges_as_recorded(tmp_path):
     """The seeded regression of convergence on the simulated subjects' landscapes."""
-    errors, starts = [], []
+    errors, starts, stepped = [], [], []
     for seed in range(3):
         study = run_study(
             StudySpec(
@@ -50,15 +50,24 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
         )
         errors += [r["p_error"] for r in study["per_run"]]
         starts += [abs(r["p_start"] - r["p_optimum"]) for r in study["per_run"]]
+        stepped += [r["steps"] > 0 for r in study["per_run"]]
     errors_mean = float(np.mean(errors))
     assert len(errors) == 48
-    assert errors_mean <= float(np.mean(starts)) + 0.005
+    assert errors_mean <= float(np.mean(starts))
     assert errors_mean <= SURROGATE_ERROR_BOUND
+    # A loop that never steps would end where it started and pass the two bounds above; the runs
+    # that step must step toward their optima.
+    moved = np.flatnonzero(stepped)
+    assert len(moved) >= SURROGATE_MIN_STEPPED
+    assert np.mean(np.take(errors, moved)) <= np.mean(np.take(starts, moved)) - 0.04
 
 
-# The seed's optimizer measured 0.188 on these 48 runs (standard error 0.012, from starts 0.215
-# away on average; the landscapes of 2026-12-15 with subjects 0-15 calibrated, whose optima sit
-# at 0.13 more often; on the shared gains' landscapes it was 0.159 from 0.195), about 2 standard
-# errors of margin. The optima lie at or near 0.13, below the safety bounds [0.21, 0.50], so on
-# average no run can end closer than 0.06 to them.
-SURROGATE_ERROR_BOUND = 0.21
+# Recorded on the landscapes measured with the metered joint work (sim/meter.py, subjects 0-15
+# calibrated), the breath noise at each subject's SNR of a person's gross cost
+# (sim.backend.breathing_of): the seed's optimizer ended 0.204 from the optima on average
+# (standard error 0.012) from starts 0.228 away; 16 of the 48 runs stepped, ending 0.148 away
+# from 0.219, all 16 nearer. The optima lie at or near 0.13, below the safety bounds
+# [0.21, 0.50], so on average no run can end closer than 0.06. The bounds leave about two
+# standard errors of margin.
+SURROGATE_ERROR_BOUND = 0.23
+SURROGATE_MIN_STEPPED = 10
