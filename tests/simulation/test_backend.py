@@ -110,7 +110,8 @@ def test_surrogate_is_the_same_subject_without_physics(terrain, monkeypatch):
     backend.set_mode(Mode.POWERED, {"onset": 0.3})
     y = np.array([backend.next_breath().y for _ in range(3000)])
     expected = truth.gross(Mode.POWERED, 0.3)
-    noise_sd = (terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg) / subject(0).snr
+    # The subject's SNR on a person's gross cost (standing 1.4 + 4.08 W/kg), as the sim backend's.
+    noise_sd = (1.4 + 0.80 / 0.196) / subject(0).snr
     assert y[200:].mean() == pytest.approx(expected, abs=4 * noise_sd / np.sqrt(y.size - 200))
     assert y.std() == pytest.approx(noise_sd, rel=0.05)
 
