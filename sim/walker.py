@@ -25,6 +25,7 @@ from sim.exo import DeviceMode, ExoConfig, Exoskeleton
 from sim.forceplate import DetectorConfig, ForcePlates, GaitEvent
 from sim.gait import GaitRecorder
 from sim.metabolics import MetabolicConfig, MetabolicModel
+from sim.meter import JointMeter
 from sim.person import DEG, PHASE_BINS, Person, TrackingGains, TrackingPerson
 from sim.reflex import ReflexGains, ReflexPerson
 from sim.subjects import Subject
@@ -155,6 +156,7 @@ class Walker:
         self.metabolics = MetabolicModel(body.mass_kg, metabolic)
         self.metabolic_power_w = self.metabolics.standing_w
         self.person.attach(self.data.ctrl, self.model.actuator_biasprm)
+        self.meter = JointMeter(self.model, self.data)
         self._start_pose()
 
     # -- state accessors ---------------------------------------------------------------------
@@ -227,11 +229,11 @@ class Walker:
         m, d = self.model, self.data
         person, plates, gait, metabolics = self.person, self.plates, self.gait, self.metabolics
         # MuJoCo's arrays, as views made once: each attribute read of MjData makes a new one.
-        qpos, qvel, force = d.qpos, d.qvel, d.actuator_force[:6]
-        joint_velocity = qvel[3:9]
+        qpos, qvel = d.qpos, d.qvel
         substeps = self.config.ticks
         dt = self.tick_s
         device = self.device
+        meter = self.meter
         exo = (0.0, 0.0)
         # root_z slides relative to the pelvis body's rest height.
         fall_z = (
@@ -252,21 +254,21 @@ class Walker:
                 device.update(time)
                 exo = device.torque
             person.control(time, qpos, qvel, plates.forces, events, exo)
-            torques = force.tolist()
-            velocities = joint_velocity.tolist()
             stance = person.stance
             late = (
                 stance["r"] and person.phase("r", time) >= LATE_STANCE,
                 stance["l"] and person.phase("l", time) >= LATE_STANCE,
             )
-            gait.sample(dt, torques, velocities, exo, late)
-            self.metabolic_power_w = metabolics.sample(
-                dt, torques, velocities, person.fibre_power()
-            )
-            mujoco.mj_step(m, d, nstep=substeps)
+            meter.advance(substeps)
             if d.time < time:
                 # MuJoCo resets the state when it diverges (NaN, singular inertia): that is a
                 # failed walk, never a fresh start.
                 self.fell = True
                 self.diverged = True
                 return
+            # Lists for the gait recorder's Python, arrays for the metabolic model's kernel.
+            torques, powers = meter.means.tolist()
+            gait.sample(dt, torques, powers, exo, late)
+            self.metabolic_power_w = metabolics.sample(
+                dt, meter.torques, meter.powers, person.fibre_power()
+            )
