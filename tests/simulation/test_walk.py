@@ -96,8 +96,9 @@ def test_where_the_work_goes_adds_up(minute_walk: dict) -> None:
 
 
 # Subject 5's swing knee, metered (sim/meter.py), does 0.045 J/kg of positive work per stride
-# against 0.21 absorbed (subject 0: 0.019 against 0.21): its PD drives the shank forward in
-# early swing where a person's knee only brakes it. A fault of the walker, not of the meter.
+# against 0.21 absorbed (subject 0: 0.019 against 0.21), where a person's swing knee only brakes
+# the shank: a fault of the walker's swing control, not of the meter (when in swing it does the
+# work was not measured).
 @pytest.mark.parametrize(
     "minute_walk",
     [
