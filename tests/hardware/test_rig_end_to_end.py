@@ -32,6 +32,10 @@ FAST = {
     "ack_timeout_s": 0.3,
     "fault_limit_s": 20.0,
 }
+# Watchdogs too slow to fire on a loaded machine: one stall of a wall second (the emulator's
+# thread starved, measured to drop 5 breaths in a fault) would otherwise part the session from
+# the direct loop, and the watchdogs have their own tests below.
+PATIENT = {"ack_timeout_s": 5.0, "heartbeat_timeout_s": 10.0}
 
 
 def _spec(emu, subject, seed, minutes, out, backend="analytic", **rig):
@@ -78,13 +82,23 @@ def _fault_commands_unpowered(out: Path) -> list[str]:
 
 def test_a_fifty_minute_session_through_the_rig_matches_the_direct_loop(rig, tmp_path):
     """A simulated person (the surrogate of sim's subject 2) behind the emulated rig."""
-    emu, _ = rig(subject=2, seed=5, speed=100_000, gait_events=False, backend="surrogate")
-    hw = run(_spec(emu, 2, 5, 50.0, tmp_path / "hw", backend="surrogate"))
+    emu, _ = rig(
+        subject=2,
+        seed=5,
+        speed=100_000,
+        gait_events=False,
+        backend="surrogate",
+        gate_timeout_s=30.0,
+    )
+    hw = run(_spec(emu, 2, 5, 50.0, tmp_path / "hw", backend="surrogate", **PATIENT))
     direct = run(
         RunSpec(backend="surrogate", subject=2, seed=5, minutes=50.0, out_dir=tmp_path / "direct")
     )
     rows_hw = _check_records(tmp_path / "hw", emu)
     rows_direct = list(records.read_records(tmp_path / "direct" / records.BREATHS))
+    log = list(records.read_records(tmp_path / "hw" / RIG_LOG))
+    assert not [r["reason"] for r in log if r.get("event") == "fault"]
+    assert emu.counts["gate_timeouts"] == 0, "the subject breathed on without the host's reply"
     assert len(rows_hw) == len(rows_direct) > 900
     # The board takes p to 4 decimals; otherwise the transport changes nothing.
     np.testing.assert_allclose(
