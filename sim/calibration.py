@@ -20,7 +20,8 @@ gains its subject walks with (`sim.landscape.code_key`).
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -127,3 +128,13 @@ def gains_for(subject: int, cache_dir: Path | None = None) -> TrackingGains:
     """The gains subject `subject` walks with: its calibration's, else the shared ones."""
     found = find(subject, cache_dir)
     return found.gains if found is not None else TrackingGains()
+
+
+def scaled_gains(
+    subject: int, log_factors: dict[str, float], cache_dir: Path | None = None
+) -> TrackingGains:
+    """The subject's own gains (`gains_for`), each one named in `log_factors` times exp(factor):
+    how a search over factors common to all subjects (`experiments/gait_search/frontier.py`)
+    applies one candidate to every subject's calibration."""
+    base = gains_for(subject, cache_dir)
+    return replace(base, **{n: getattr(base, n) * math.exp(f) for n, f in log_factors.items()})

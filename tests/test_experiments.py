@@ -5,6 +5,7 @@ with the package, such as a renamed function or key.
 """
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -47,6 +48,34 @@ def test_switch_robustness(tmp_path: Path) -> None:
     out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
     assert "onset 0.13 0.3 -> 0.58: 0 of 2 fell" in out
     assert len(rows.read_text().splitlines()) == 2
+
+
+def test_switch_robustness_with_frontier_factors(tmp_path: Path) -> None:
+    from sim.calibration import gains_for
+
+    found = tmp_path / "frontier.json"
+    found.write_text(json.dumps({"log_factors": {"torso_kd": math.log(1.25)}}))
+    rows = tmp_path / "switch.jsonl"
+    args = ["--subjects", "0", "--holds", "1", "--after", "1", "--factors", str(found)]
+    out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
+    assert f"factors of {found}" in out and "0 of 1 fell" in out
+    walked = json.loads(rows.read_text())["gains"]
+    own = gains_for(0)
+    assert walked["torso_kd"] == pytest.approx(1.25 * own.torso_kd, rel=1e-12)
+    assert walked["torso_kp"] == own.torso_kp
+    found.write_text(json.dumps({"log_factors": {"torso_stiffness": 0.1}}))
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "experiments/switch_robustness/run.py"),
+            "--factors",
+            str(found),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert done.returncode != 0 and "names no such gains: torso_stiffness" in done.stderr
 
 
 def test_calibration_ship(tmp_path: Path) -> None:

@@ -29,7 +29,7 @@ import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import fields, replace
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,7 @@ import numpy as np
 from search import _run  # the gait search's scored walk: figures, angle errors, support phases
 
 from sim.calibrate import ACCEPTED
-from sim.calibration import gains_for
+from sim.calibration import scaled_gains
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walker import Walker
@@ -64,15 +64,9 @@ DEFAULT_GAINS = [
 BOUND = 0.7  # factors between exp(-0.7) = 0.5 and exp(0.7) = 2
 
 
-def gains(number: int, log_factors: dict[str, float]) -> TrackingGains:
-    """Subject `number`'s own gains, each named one times exp(its log factor)."""
-    base = gains_for(number)
-    return replace(base, **{n: getattr(base, n) * math.exp(f) for n, f in log_factors.items()})
-
-
 def walk(number: int, log_factors: dict[str, float], warmup: float, seconds: float) -> dict:
     """One unassisted walk with the factors: `search._run`'s figures of the scored window."""
-    walker = Walker(subject(number), gains=gains(number, log_factors))
+    walker = Walker(subject(number), gains=scaled_gains(number, log_factors))
     while walker.time < warmup and not walker.fell:
         walker.step(25)
     if walker.fell:

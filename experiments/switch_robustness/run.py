@@ -7,14 +7,17 @@ seconds. The SSCM protocol makes such jumps
 between its conditions; its largest, from the most to the least assisted, is 0.13 to 0.58 (the
 default). From 0.58, where the device never pulls, a jump is the assistance switched on. Each
 walk is deterministic. `--gain NAME=VALUE` (repeatable) walks the tracking person with that one
-of each subject's `TrackingGains` (its calibration's, `sim.calibration`) changed. Writes one
-JSON line per walk and prints a Markdown table (subjects, first and new onsets by hold times):
+of each subject's `TrackingGains` (its calibration's, `sim.calibration`) changed; `--factors
+FILE` with each subject's gains times the factors of a `../gait_search/frontier.py` result
+(`sim.calibration.scaled_gains`), before any `--gain`. Writes one JSON line per walk and prints a
+Markdown table (subjects, first and new onsets by hold times):
 
     python experiments/switch_robustness/run.py --person tracking \\
         --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
 """
 
 import argparse
+import json
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, fields, replace
@@ -30,12 +33,15 @@ from sim.walker import Walker, WalkerConfig
 
 
 def jump(
-    job: tuple[str, int, float, float, float, float, dict[str, float]],
+    job: tuple[str, int, float, float, float, float, dict[str, float], dict[str, float]],
 ) -> dict[str, Any]:
-    """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`; `changes`
-    replace fields of the subject's own gains (`sim.calibration.gains_for`)."""
-    person, number, hold, first, second, after, changes = job
-    gains = replace(calibration.gains_for(number), **changes) if changes else None
+    """One walk: `hold` seconds at onset `first`, then `after` seconds at `second`; the subject's
+    own gains scaled by the log factors (`sim.calibration.scaled_gains`), then fields replaced
+    by `changes`."""
+    person, number, hold, first, second, after, log_factors, changes = job
+    gains = None
+    if changes or log_factors:
+        gains = replace(calibration.scaled_gains(number, log_factors), **changes)
     config = WalkerConfig(person=person)
     walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
     outcome = switch(walker, first, hold, second, after)
@@ -94,6 +100,19 @@ def _gains(changes: list[str]) -> dict[str, float]:
     return values
 
 
+def _factors(path: Path) -> dict[str, float]:
+    """The log factors of a frontier result (its ``log_factors``), each naming a gain."""
+    names = {f.name for f in fields(TrackingGains)}
+    try:
+        log_factors = json.loads(path.read_text())["log_factors"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise SystemExit(f"--factors: {path} is not a frontier result ({exc})") from None
+    unknown = sorted(set(log_factors) - names)
+    if unknown:
+        raise SystemExit(f"--factors: {path} names no such gains: {', '.join(unknown)}")
+    return {n: float(f) for n, f in log_factors.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
@@ -111,12 +130,21 @@ def main() -> None:
         metavar="NAME=VALUE",
         help="walk the tracking person with this field of each subject's TrackingGains changed",
     )
+    parser.add_argument(
+        "--factors",
+        type=Path,
+        metavar="FILE",
+        help="walk the tracking person with each subject's gains times a frontier result's factors",
+    )
     args = parser.parse_args()
     changes = _gains(args.gain)
-    if changes and args.person != "tracking":
-        parser.error("--gain changes the tracking person's gains; the person is " + args.person)
+    log_factors = _factors(args.factors) if args.factors is not None else {}
+    if (changes or log_factors) and args.person != "tracking":
+        parser.error(
+            "--gain and --factors change the tracking person's gains; the person is " + args.person
+        )
     jobs = [
-        (args.person, n, h, first, second, args.after, changes)
+        (args.person, n, h, first, second, args.after, log_factors, changes)
         for n in args.subjects
         for first in args.firsts
         for second in args.seconds
@@ -127,7 +155,8 @@ def main() -> None:
     falls = sum(r["fell"] and not r["fell_before_jump"] for r in rows)
     sources = " ".join(f"{x:g}" for x in args.firsts)
     targets = " ".join(f"{x:g}" for x in args.seconds)
-    changed = f" ({', '.join(args.gain)})" if args.gain else ""
+    changed = ", ".join(([f"factors of {args.factors}"] if args.factors else []) + args.gain)
+    changed = f" ({changed})" if changed else ""
     print(
         f"{args.person} person{changed}, onset {sources} -> {targets}: {falls} of {len(rows)} fell"
     )
