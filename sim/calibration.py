@@ -21,7 +21,7 @@ gains its subject walks with (`sim.landscape.code_key`).
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -138,3 +138,18 @@ def scaled_gains(
     applies one candidate to every subject's calibration."""
     base = gains_for(subject, cache_dir)
     return replace(base, **{n: getattr(base, n) * math.exp(f) for n, f in log_factors.items()})
+
+
+def frontier_factors(path: Path) -> dict[str, float]:
+    """The log factors of a frontier search's result file (its ``log_factors``), each naming a
+    field of `TrackingGains`: what `scaled_gains` takes."""
+    names = {f.name for f in fields(TrackingGains)}
+    try:
+        log_factors = json.loads(path.read_text())["log_factors"]
+        unknown = sorted(set(log_factors) - names)
+        factors = {n: float(f) for n, f in log_factors.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ConfigError(f"factors: {path} is not a frontier result ({exc!r})") from None
+    if unknown:
+        raise ConfigError(f"factors: {path} names no such gains: {', '.join(unknown)}")
+    return factors

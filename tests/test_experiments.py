@@ -50,6 +50,14 @@ def test_switch_robustness(tmp_path: Path) -> None:
     assert len(rows.read_text().splitlines()) == 2
 
 
+def test_push_recovery_with_frontier_factors(tmp_path: Path) -> None:
+    found = tmp_path / "frontier.json"
+    found.write_text(json.dumps({"log_factors": {"torso_kd": math.log(1.25)}}))
+    args = ["--subjects", "0", "--dv", "0.1", "--moments", "1", "--after", "1", "--workers", "1"]
+    out = _run("push_recovery/run.py", *args, "--factors", str(found))
+    assert f"no device, factors of {found}: 0 of 2 pushed walks fell" in out
+
+
 def test_switch_robustness_with_frontier_factors(tmp_path: Path) -> None:
     from sim.calibration import gains_for
 
@@ -75,7 +83,7 @@ def test_switch_robustness_with_frontier_factors(tmp_path: Path) -> None:
         text=True,
         cwd=ROOT,
     )
-    assert done.returncode != 0 and "names no such gains: torso_stiffness" in done.stderr
+    assert done.returncode == 2 and "names no such gains: torso_stiffness" in done.stderr
 
 
 def test_calibration_ship(tmp_path: Path) -> None:

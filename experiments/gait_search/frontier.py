@@ -38,7 +38,7 @@ import numpy as np
 from search import _run  # the gait search's scored walk: figures, angle errors, support phases
 
 from sim.calibrate import ACCEPTED
-from sim.calibration import scaled_gains
+from sim.calibration import frontier_factors, scaled_gains
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walker import Walker
@@ -107,7 +107,7 @@ def search(args: argparse.Namespace) -> dict:
         "popsize": args.popsize,
         "verbose": -9,
     }
-    start = json.loads(args.start.read_text())["log_factors"] if args.start else {}
+    start = frontier_factors(args.start) if args.start else {}
     x0 = [start.get(name, 0.0) for name in names]
     es = cma.CMAEvolutionStrategy(x0, args.sigma, options)
     best: dict = {"cost": math.inf}
@@ -139,7 +139,7 @@ def search(args: argparse.Namespace) -> dict:
 
 
 def check(path: Path, numbers: list[int], args: argparse.Namespace) -> None:
-    log_factors = json.loads(path.read_text())["log_factors"]
+    log_factors = frontier_factors(path)
     jobs = [(n, log_factors, args.warmup, args.seconds) for n in numbers]
     with ProcessPoolExecutor(args.workers) as pool:
         walks = list(pool.map(_walk_job, jobs))

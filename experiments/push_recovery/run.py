@@ -5,7 +5,9 @@ on the trunk lasting 0.1 s at one of `--moments` moments 0.2 s apart (together a
 so the push lands at different phases of the gait), then `--after` seconds of walking
 (`sim.walk.push`). A push's size is the change of velocity it gives the whole body, impulse /
 body mass (m/s; `--dv`, forward and backward). With `--p P` the walker wears the device, idle
-through the 20 s warm-up and powered at onset P from then on. Each walk is deterministic.
+through the 20 s warm-up and powered at onset P from then on. `--factors FILE` walks the
+tracking person with each subject's gains times the factors of a `../gait_search/frontier.py`
+result (`sim.calibration.scaled_gains`). Each walk is deterministic.
 Writes one JSON line per walk and prints, per subject and direction, how many of the moments
 each push survived and the largest push survived at every moment:
 
@@ -18,7 +20,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from bilo.errors import ConfigError
 from bilo.records import collect
+from sim import calibration
 from sim.subjects import subject
 from sim.walk import SWITCH_WARMUP_S, push, walk_until
 from sim.walker import Walker, WalkerConfig
@@ -29,13 +33,17 @@ MOMENT_STEP_S = 0.2
 FIRST_PUSH_S = SWITCH_WARMUP_S + 10.0
 
 
-def shove(job: tuple[str, int, float | None, float, float, float]) -> dict[str, Any]:
+def shove(
+    job: tuple[str, int, float | None, float, float, float, dict[str, float]],
+) -> dict[str, Any]:
     """One walk: a push of `dv` m/s (whole-body equivalent) at `at_s`, `after` s more; with the
-    device powered at onset `p` from the warm-up's end if `p` is not None."""
-    person, number, p, dv, at_s, after = job
+    device powered at onset `p` from the warm-up's end if `p` is not None; the subject's own
+    gains scaled by the log factors, if any (`sim.calibration.scaled_gains`)."""
+    person, number, p, dv, at_s, after, log_factors = job
     who = subject(number)
     config = WalkerConfig(person=person)
-    walker = Walker(who, config, exo=None if p is None else config.fitted_exo())
+    gains = calibration.scaled_gains(number, log_factors) if log_factors else None
+    walker = Walker(who, config, gains=gains, exo=None if p is None else config.fitted_exo())
     if p is not None:
         walk_until(walker, SWITCH_WARMUP_S)
         walker.set_device("powered", p)
@@ -95,12 +103,32 @@ def main() -> None:
     parser.add_argument("--after", type=float, default=10.0)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--factors",
+        type=Path,
+        metavar="FILE",
+        help="walk the tracking person with each subject's gains times a frontier result's factors",
+    )
     args = parser.parse_args()
     if any(dv <= 0 for dv in args.dv):
         parser.error("--dv takes push sizes > 0 (each is walked forward and backward)")
+    try:
+        log_factors = {} if args.factors is None else calibration.frontier_factors(args.factors)
+    except ConfigError as exc:
+        parser.error(str(exc))
+    if log_factors and args.person != "tracking":
+        parser.error("--factors changes the tracking person's gains; the person is " + args.person)
     sizes = sorted(args.dv)
     jobs = [
-        (args.person, n, args.p, sign * dv, FIRST_PUSH_S + MOMENT_STEP_S * k, args.after)
+        (
+            args.person,
+            n,
+            args.p,
+            sign * dv,
+            FIRST_PUSH_S + MOMENT_STEP_S * k,
+            args.after,
+            log_factors,
+        )
         for n in args.subjects
         for sign in (1.0, -1.0)
         for dv in sizes
@@ -110,6 +138,8 @@ def main() -> None:
         rows = collect(pool.map(shove, jobs), args.out)
     falls = sum(r["fell"] for r in rows)
     device = "no device" if args.p is None else f"device powered at p = {args.p:g}"
+    if args.factors is not None:
+        device += f", factors of {args.factors}"
     print(f"{args.person} person, {device}: {falls} of {len(rows)} pushed walks fell")
     print(table(rows, sizes))
 

@@ -17,13 +17,13 @@ Markdown table (subjects, first and new onsets by hold times):
 """
 
 import argparse
-import json
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
 
+from bilo.errors import ConfigError
 from bilo.records import collect
 from sim import calibration
 from sim.person import TrackingGains
@@ -100,19 +100,6 @@ def _gains(changes: list[str]) -> dict[str, float]:
     return values
 
 
-def _factors(path: Path) -> dict[str, float]:
-    """The log factors of a frontier result (its ``log_factors``), each naming a gain."""
-    names = {f.name for f in fields(TrackingGains)}
-    try:
-        log_factors = json.loads(path.read_text())["log_factors"]
-    except (OSError, ValueError, KeyError) as exc:
-        raise SystemExit(f"--factors: {path} is not a frontier result ({exc})") from None
-    unknown = sorted(set(log_factors) - names)
-    if unknown:
-        raise SystemExit(f"--factors: {path} names no such gains: {', '.join(unknown)}")
-    return {n: float(f) for n, f in log_factors.items()}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
@@ -138,7 +125,10 @@ def main() -> None:
     )
     args = parser.parse_args()
     changes = _gains(args.gain)
-    log_factors = _factors(args.factors) if args.factors is not None else {}
+    try:
+        log_factors = {} if args.factors is None else calibration.frontier_factors(args.factors)
+    except ConfigError as exc:
+        parser.error(str(exc))
     if (changes or log_factors) and args.person != "tracking":
         parser.error(
             "--gain and --factors change the tracking person's gains; the person is " + args.person
