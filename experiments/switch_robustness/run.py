@@ -142,13 +142,16 @@ def main() -> None:
     ]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = collect(pool.map(jump, jobs), args.out)
-    falls = sum(r["fell"] and not r["fell_before_jump"] for r in rows)
+    # A walk that fell before its jump fell too: counted, and said apart.
+    falls = sum(r["fell"] for r in rows)
+    before = sum(r["fell_before_jump"] for r in rows)
     sources = " ".join(f"{x:g}" for x in args.firsts)
     targets = " ".join(f"{x:g}" for x in args.seconds)
     changed = ", ".join(([f"factors of {args.factors}"] if args.factors else []) + args.gain)
     changed = f" ({changed})" if changed else ""
     print(
-        f"{args.person} person{changed}, onset {sources} -> {targets}: {falls} of {len(rows)} fell"
+        f"{args.person} person{changed}, onset {sources} -> {targets}: {falls} of {len(rows)} fell,"
+        f" {before} of them before the jump"
     )
     print(table(rows, args.holds))
 
