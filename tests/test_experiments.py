@@ -46,7 +46,7 @@ def test_switch_robustness(tmp_path: Path) -> None:
     rows = tmp_path / "switch.jsonl"
     args = ["--subjects", "0", "--from", "0.13", "0.3", "--holds", "1", "--after", "1"]
     out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
-    assert "onset 0.13 0.3 -> 0.58: 0 of 2 fell" in out
+    assert "onset 0.13 0.3 -> 0.58: 0 of 2 fell, 0 of them before the jump" in out
     assert len(rows.read_text().splitlines()) == 2
 
 
