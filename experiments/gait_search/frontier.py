@@ -12,8 +12,11 @@ cost is the mean over the subjects' walks (`--warmup` s, then `--seconds` s scor
 
 and 100 + 100 * (1 - fraction walked) for a fall. The angle term keeps the search off the
 crouched gaits that a joint-work cost favours (issue 3); 8 degrees is just above the shipped
-gait's worst joint (the hip, 7.0-8.1 degrees RMS). No assisted walk and no abrupt switch is in
-the cost, so the result is a lower bound for this controller, not a set of gains to ship.
+gait's worst joint (the hip, 7.0-8.1 degrees RMS). Without `--worn` no assisted walk and no
+abrupt switch is in the cost, so the result is a lower bound for this controller, not a set of
+gains to ship. `--worn P [P ...]` adds, per subject and onset P, a walk wearing the device: idle
+through the warm-up, switched on at P for the scored window (the on-grid battery's switch,
+`../switch_robustness/`); such a walk adds only its fall's cost to its subject's.
 
     python experiments/gait_search/frontier.py --workers 2             # about 12 min
     python experiments/gait_search/frontier.py --workers 2 --start frontier.json --out F2
@@ -37,11 +40,13 @@ import cma
 import numpy as np
 from search import _run  # the gait search's scored walk: figures, angle errors, support phases
 
+from bilo.errors import ConfigError
+from bilo.validation import check_range
 from sim.calibrate import ACCEPTED
 from sim.calibration import frontier_factors, scaled_gains
 from sim.person import TrackingGains
 from sim.subjects import subject
-from sim.walker import Walker
+from sim.walker import Walker, WalkerConfig
 
 HERE = Path(__file__).resolve().parent
 # Issue 3's accepted ranges (`sim.calibrate.ACCEPTED`) under the names of `search._run`.
@@ -64,16 +69,30 @@ DEFAULT_GAINS = [
 BOUND = 0.7  # factors between exp(-0.7) = 0.5 and exp(0.7) = 2
 
 
-def walk(number: int, log_factors: dict[str, float], warmup: float, seconds: float) -> dict:
-    """One unassisted walk with the factors: `search._run`'s figures of the scored window."""
-    walker = Walker(subject(number), gains=scaled_gains(number, log_factors))
+def walk(
+    number: int,
+    log_factors: dict[str, float],
+    warmup: float,
+    seconds: float,
+    onset: float | None = None,
+) -> dict:
+    """One walk with the factors, `search._run`'s figures of the scored window: unassisted, or
+    with `onset` wearing the device, idle through the warm-up and powered at `onset` after it."""
+    gains = scaled_gains(number, log_factors)
+    if onset is None:
+        walker = Walker(subject(number), gains=gains)
+    else:
+        config = WalkerConfig()
+        walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
     while walker.time < warmup and not walker.fell:
         walker.step(25)
     if walker.fell:
-        return {"subject": number, "fell": True, "fraction_walked": 0.0}
+        return {"subject": number, "onset": onset, "fell": True, "fraction_walked": 0.0}
+    if onset is not None:
+        walker.set_device("powered", onset)
     figures = _run(walker, seconds)
     figures["angle_rms_deg"] = [float(e) for e in figures["angle_rms_deg"]]
-    return {"subject": number, **{k: _plain(v) for k, v in figures.items()}}
+    return {"subject": number, "onset": onset, **{k: _plain(v) for k, v in figures.items()}}
 
 
 def _plain(value: Any) -> Any:
@@ -81,9 +100,11 @@ def _plain(value: Any) -> Any:
 
 
 def cost(figures: dict) -> float:
-    """The module docstring's cost of one walk."""
+    """The module docstring's cost of one walk (of a walk wearing the device: its fall's only)."""
     if figures["fell"]:
         return 100.0 + 100.0 * (1.0 - figures["fraction_walked"])
+    if figures.get("onset") is not None:
+        return 0.0
     total = figures["net"]
     for key, (low, high) in RANGES.items():
         value = figures[key]
@@ -95,7 +116,7 @@ def cost(figures: dict) -> float:
     return total
 
 
-def _walk_job(job: tuple[int, dict[str, float], float, float]) -> dict:
+def _walk_job(job: tuple[int, dict[str, float], float, float, float | None]) -> dict:
     return walk(*job)
 
 
@@ -119,18 +140,30 @@ def search(args: argparse.Namespace) -> dict:
                 # The start (the subjects' own gains by default) is the first candidate.
                 candidates[0] = np.array(x0)
             factors = [dict(zip(names, map(float, x), strict=True)) for x in candidates]
-            jobs = [(n, f, args.warmup, args.seconds) for f in factors for n in args.subjects]
+            onsets = [None, *args.worn]
+            jobs = [
+                (n, f, args.warmup, args.seconds, p)
+                for f in factors
+                for n in args.subjects
+                for p in onsets
+            ]
             walks = list(pool.map(_walk_job, jobs))
             costs = []
+            per = len(args.subjects) * len(onsets)
             for i, f in enumerate(factors):
-                mine = walks[i * len(args.subjects) : (i + 1) * len(args.subjects)]
-                c = float(np.mean([cost(w) for w in mine]))
+                mine = walks[i * per : (i + 1) * per]
+                # Mean over subjects of the unassisted walk's cost plus the worn walks' falls.
+                c = sum(cost(w) for w in mine) / len(args.subjects)
                 costs.append(c)
                 if c < best["cost"]:
                     best = {"cost": c, "evaluation": done + i + 1, "log_factors": f, "walks": mine}
             es.tell(candidates, costs)
             done += len(candidates)
-            nets = ", ".join("fell" if w["fell"] else f"{w['net']:.2f}" for w in best["walks"])
+            unassisted = [w for w in best["walks"] if w["onset"] is None]
+            nets = ", ".join("fell" if w["fell"] else f"{w['net']:.2f}" for w in unassisted)
+            worn_falls = sum(w["fell"] for w in best["walks"] if w["onset"] is not None)
+            if args.worn:
+                nets += f"; {worn_falls} worn walks fell"
             print(f"{done} evaluations: best cost {best['cost']:.3f} (net {nets})", flush=True)
             settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
             record = {"settings": settings, "evaluations": done, **best}
@@ -140,7 +173,7 @@ def search(args: argparse.Namespace) -> dict:
 
 def check(path: Path, numbers: list[int], args: argparse.Namespace) -> None:
     log_factors = frontier_factors(path)
-    jobs = [(n, log_factors, args.warmup, args.seconds) for n in numbers]
+    jobs = [(n, log_factors, args.warmup, args.seconds, None) for n in numbers]
     with ProcessPoolExecutor(args.workers) as pool:
         walks = list(pool.map(_walk_job, jobs))
     print("| subject | fell | speed | stride | toe off | moment | power | net | double support |")
@@ -168,11 +201,24 @@ def main() -> None:
     parser.add_argument("--warmup", type=float, default=20.0)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument(
+        "--worn",
+        type=float,
+        nargs="*",
+        default=[],
+        metavar="P",
+        help="also walk each subject wearing the device, switched on at onset P after the warm-up",
+    )
     parser.add_argument("--start", type=Path, help="start from a result's factors (its JSON)")
     parser.add_argument("--out", type=Path, default=HERE / "frontier.json")
     parser.add_argument("--check", type=Path, help="walk a result's factors instead of searching")
     parser.add_argument("--check-subjects", type=int, nargs="+", default=list(range(8)))
     args = parser.parse_args()
+    try:
+        for onset in args.worn:
+            check_range("--worn", onset, 0.0, 1.0)
+    except ConfigError as exc:
+        parser.error(str(exc))
     if args.check is not None:
         check(args.check, args.check_subjects, args)
         return
