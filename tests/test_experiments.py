@@ -102,10 +102,11 @@ def test_gait_frontier(tmp_path: Path) -> None:
     assert record["evaluations"] == 2 and "torso_lean_deg" in record["log_factors"]
     out = _run("gait_search/frontier.py", "--check", str(found), "--check-subjects", "0", *short)
     assert "| 0 | no |" in out
-    worn = [*args[:-1], str(tmp_path / "worn.json"), "--worn", "0.3"]
+    worn = [*args[:-1], str(tmp_path / "worn.json"), "--worn", "0.3", "--worn-after", "0", "0.5"]
     assert "0 worn walks fell" in _run("gait_search/frontier.py", *worn)
     walks = json.loads((tmp_path / "worn.json").read_text())["walks"]
-    assert [w["onset"] for w in walks] == [None, 0.3] and walks[1]["net"] > 0
+    assert [(w["onset"], w["delay_s"]) for w in walks] == [(None, 0.0), (0.3, 0.0), (0.3, 0.5)]
+    assert all(w["net"] > 0 for w in walks)
 
 
 def test_walk_benchmark(tmp_path: Path) -> None:

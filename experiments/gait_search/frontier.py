@@ -14,9 +14,11 @@ and 100 + 100 * (1 - fraction walked) for a fall. The angle term keeps the searc
 crouched gaits that a joint-work cost favours (issue 3); 8 degrees is just above the shipped
 gait's worst joint (the hip, 7.0-8.1 degrees RMS). Without `--worn` no assisted walk and no
 abrupt switch is in the cost, so the result is a lower bound for this controller, not a set of
-gains to ship. `--worn P [P ...]` adds, per subject and onset P, a walk wearing the device: idle
-through the warm-up, switched on at P for the scored window (the on-grid battery's switch,
-`../switch_robustness/`); such a walk adds only its fall's cost to its subject's.
+gains to ship. `--worn P [P ...]` adds, per subject, onset P and delay D of `--worn-after` (s,
+default 0), a walk wearing the device: idle through the warm-up and D s more, then switched on
+at P for the scored window (the on-grid battery's switch, `../switch_robustness/`, made at
+six moments of a stride because the phase of the switch matters); such a walk adds only its
+fall's cost to its subject's.
 
     python experiments/gait_search/frontier.py --workers 2             # about 12 min
     python experiments/gait_search/frontier.py --workers 2 --start frontier.json --out F2
@@ -46,6 +48,7 @@ from sim.calibrate import ACCEPTED
 from sim.calibration import frontier_factors, scaled_gains
 from sim.person import TrackingGains
 from sim.subjects import subject
+from sim.walk import walk_until
 from sim.walker import Walker, WalkerConfig
 
 HERE = Path(__file__).resolve().parent
@@ -75,9 +78,11 @@ def walk(
     warmup: float,
     seconds: float,
     onset: float | None = None,
+    delay: float = 0.0,
 ) -> dict:
     """One walk with the factors, `search._run`'s figures of the scored window: unassisted, or
-    with `onset` wearing the device, idle through the warm-up and powered at `onset` after it."""
+    with `onset` wearing the device, idle through the warm-up and `delay` s more, then powered
+    at `onset`."""
     gains = scaled_gains(number, log_factors)
     if onset is None:
         walker = Walker(subject(number), gains=gains)
@@ -86,13 +91,22 @@ def walk(
         walker = Walker(subject(number), config, gains=gains, exo=config.fitted_exo())
     while walker.time < warmup and not walker.fell:
         walker.step(25)
+    if onset is not None:
+        walk_until(walker, warmup + delay)
     if walker.fell:
-        return {"subject": number, "onset": onset, "fell": True, "fraction_walked": 0.0}
+        return {
+            "subject": number,
+            "onset": onset,
+            "delay_s": delay,
+            "fell": True,
+            "fraction_walked": 0.0,
+        }
     if onset is not None:
         walker.set_device("powered", onset)
     figures = _run(walker, seconds)
     figures["angle_rms_deg"] = [float(e) for e in figures["angle_rms_deg"]]
-    return {"subject": number, "onset": onset, **{k: _plain(v) for k, v in figures.items()}}
+    figures = {k: _plain(v) for k, v in figures.items()}
+    return {"subject": number, "onset": onset, "delay_s": delay, **figures}
 
 
 def _plain(value: Any) -> Any:
@@ -116,7 +130,7 @@ def cost(figures: dict) -> float:
     return total
 
 
-def _walk_job(job: tuple[int, dict[str, float], float, float, float | None]) -> dict:
+def _walk_job(job: tuple[int, dict[str, float], float, float, float | None, float]) -> dict:
     return walk(*job)
 
 
@@ -140,12 +154,13 @@ def search(args: argparse.Namespace) -> dict:
                 # The start (the subjects' own gains by default) is the first candidate.
                 candidates[0] = np.array(x0)
             factors = [dict(zip(names, map(float, x), strict=True)) for x in candidates]
-            onsets = [None, *args.worn]
+            worn = [(p, d) for p in args.worn for d in args.worn_after]
+            onsets = [(None, 0.0), *worn]
             jobs = [
-                (n, f, args.warmup, args.seconds, p)
+                (n, f, args.warmup, args.seconds, p, d)
                 for f in factors
                 for n in args.subjects
-                for p in onsets
+                for p, d in onsets
             ]
             walks = list(pool.map(_walk_job, jobs))
             costs = []
@@ -173,7 +188,7 @@ def search(args: argparse.Namespace) -> dict:
 
 def check(path: Path, numbers: list[int], args: argparse.Namespace) -> None:
     log_factors = frontier_factors(path)
-    jobs = [(n, log_factors, args.warmup, args.seconds, None) for n in numbers]
+    jobs = [(n, log_factors, args.warmup, args.seconds, None, 0.0) for n in numbers]
     with ProcessPoolExecutor(args.workers) as pool:
         walks = list(pool.map(_walk_job, jobs))
     print("| subject | fell | speed | stride | toe off | moment | power | net | double support |")
@@ -209,6 +224,14 @@ def main() -> None:
         metavar="P",
         help="also walk each subject wearing the device, switched on at onset P after the warm-up",
     )
+    parser.add_argument(
+        "--worn-after",
+        type=float,
+        nargs="+",
+        default=[0.0],
+        metavar="D",
+        help="switch the worn walks on D s after the warm-up (each D for each P)",
+    )
     parser.add_argument("--start", type=Path, help="start from a result's factors (its JSON)")
     parser.add_argument("--out", type=Path, default=HERE / "frontier.json")
     parser.add_argument("--check", type=Path, help="walk a result's factors instead of searching")
@@ -217,6 +240,8 @@ def main() -> None:
     try:
         for onset in args.worn:
             check_range("--worn", onset, 0.0, 1.0)
+        for delay in args.worn_after:
+            check_range("--worn-after", delay, 0.0, 60.0)
     except ConfigError as exc:
         parser.error(str(exc))
     if args.check is not None:
