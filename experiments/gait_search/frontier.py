@@ -147,6 +147,9 @@ def search(args: argparse.Namespace) -> dict:
     es = cma.CMAEvolutionStrategy(x0, args.sigma, options)
     best: dict = {"cost": math.inf}
     done = 0
+    # Each subject's walks: (onset, delay) of the unassisted one, then of each worn one.
+    conditions = [(None, 0.0), *((p, d) for p in args.worn for d in args.worn_after)]
+    per = len(args.subjects) * len(conditions)
     with ProcessPoolExecutor(args.workers) as pool:
         while done < args.evaluations:
             candidates = es.ask()
@@ -154,17 +157,14 @@ def search(args: argparse.Namespace) -> dict:
                 # The start (the subjects' own gains by default) is the first candidate.
                 candidates[0] = np.array(x0)
             factors = [dict(zip(names, map(float, x), strict=True)) for x in candidates]
-            worn = [(p, d) for p in args.worn for d in args.worn_after]
-            onsets = [(None, 0.0), *worn]
             jobs = [
                 (n, f, args.warmup, args.seconds, p, d)
                 for f in factors
                 for n in args.subjects
-                for p, d in onsets
+                for p, d in conditions
             ]
             walks = list(pool.map(_walk_job, jobs))
             costs = []
-            per = len(args.subjects) * len(onsets)
             for i, f in enumerate(factors):
                 mine = walks[i * per : (i + 1) * per]
                 # Mean over subjects of the unassisted walk's cost plus the worn walks' falls.
