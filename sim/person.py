@@ -28,6 +28,15 @@ PD law plus feedforward:
   of them;
 * swing ankle: the normative foot pitch in the world frame, so the toe clears the ground.
 
+The references are the person's own: the normative curves plus a smooth offset per joint (a mean
+and two harmonics, `reference_offset`, the `*_ref_*_deg` gains), searched with the other gains
+(`experiments/gait_search/frontier.py --references`). Winter's curves are an ensemble average of
+people, not the motion this body's dynamics carry: tracked as they are, the PD laws fight the
+body's own swing and roll-over, and the joints do several times a person's work. Offsets of a
+few degrees, with the angles still within 8 degrees RMS of Winter's (the searches' penalty
+measures against the normative curves), halved the net metabolic power (2026-12-21,
+`experiments/gait_search/README.md`).
+
 Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
 after `min_swing_s` of swing. A stance leg swings once its foot has left the floor and the other
 leg is in stance, so a toe off just before the other heel strike waits for it. When the other
@@ -68,6 +77,11 @@ from sim.body import GRAVITY, SIDES
 from sim.forceplate import GaitEvent
 
 PHASE_BINS = 200
+# The terms of a joint's own reference offset (`reference_offset`), in `TrackingGains`' names.
+REFERENCE_TERMS = ("mean", "cos1", "sin1", "cos2", "sin2")
+REFERENCE_OFFSETS = tuple(
+    f"{joint}_ref_{term}_deg" for joint in ("hip", "knee", "ankle") for term in REFERENCE_TERMS
+)
 DEG = math.pi / 180.0
 # Toe off of the normative curves (Winter 1991: about 62% of the stride). The references of the
 # stance leg run on time since heel strike and hold at this phase if stance lasts longer; those of
@@ -276,28 +290,45 @@ class TrackingGains:
 
     A stiffness k here is k * M * g * L newton-metres per radian; a damping b is
     b * M * g * L * sqrt(L / g) N m s/rad; a feedforward factor multiplies the normative moment.
+    The `*_ref_*_deg` fields are the person's own reference curves less the normative ones
+    (`reference_offset`), degrees.
     """
 
-    torso_kp: float = 2.6493
-    torso_kd: float = 0.1405
-    torso_lean_deg: float = 11.9974
-    swing_hip_kp: float = 1.5863
-    swing_hip_kd: float = 1.499
-    swing_knee_kp: float = 1.8426
-    swing_knee_kd: float = 0.429
-    swing_ankle_kp: float = 0.2301
-    swing_ankle_kd: float = 0.0369
-    stance_knee_kp: float = 2.2581
-    stance_knee_kd: float = 0.0428
-    stance_ankle_kp: float = 0.4764
-    stance_ankle_kd: float = 0.0988
-    swing_thigh_offset_deg: float = -4.6566
-    push_off: float = 0.6349
-    speed_push_gain: float = 0.4612
+    torso_kp: float = 1.9631
+    torso_kd: float = 0.4147
+    torso_lean_deg: float = 4.532
+    swing_hip_kp: float = 1.1088
+    swing_hip_kd: float = 0.742
+    swing_knee_kp: float = 1.5349
+    swing_knee_kd: float = 0.6353
+    swing_ankle_kp: float = 0.279
+    swing_ankle_kd: float = 0.0852
+    stance_knee_kp: float = 0.9589
+    stance_knee_kd: float = 0.0921
+    stance_ankle_kp: float = 0.4496
+    stance_ankle_kd: float = 0.0772
+    swing_thigh_offset_deg: float = -5.0605
+    push_off: float = 0.4071
+    speed_push_gain: float = 0.8655
     startup_push: float = 0.8264
     foot_cd: float = 0.0189
     foot_cv: float = 0.0507
     min_swing_s: float = 0.1924
+    hip_ref_mean_deg: float = 0.5679
+    hip_ref_cos1_deg: float = -2.9096
+    hip_ref_sin1_deg: float = 1.2068
+    hip_ref_cos2_deg: float = 0.7292
+    hip_ref_sin2_deg: float = -1.1793
+    knee_ref_mean_deg: float = -2.5053
+    knee_ref_cos1_deg: float = -2.5483
+    knee_ref_sin1_deg: float = 4.1272
+    knee_ref_cos2_deg: float = 2.8816
+    knee_ref_sin2_deg: float = -2.3563
+    ankle_ref_mean_deg: float = 2.0177
+    ankle_ref_cos1_deg: float = 4.1318
+    ankle_ref_sin1_deg: float = -0.7144
+    ankle_ref_cos2_deg: float = -3.0471
+    ankle_ref_sin2_deg: float = 1.5873
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -306,6 +337,21 @@ class TrackingGains:
             # integrator's effective mass matrix singular.
             low = 0.0 if f.name.endswith(("_kp", "_kd")) or f.name == "min_swing_s" else -bound
             check_range(f.name, getattr(self, f.name), low, bound)
+
+
+def reference_offset(gains: TrackingGains, joint: str) -> reference.FourierCurve:
+    """The person's own reference angle of `joint` (hip, knee or ankle) less the normative one,
+    degrees, as a function of the phase s:
+
+        d(s) = mean + cos1 cos(2 pi s) + sin1 sin(2 pi s) + cos2 cos(4 pi s) + sin2 sin(4 pi s)
+
+    from the gains' `{joint}_ref_{term}_deg` fields (module docstring)."""
+    term = {t: getattr(gains, f"{joint}_ref_{t}_deg") for t in REFERENCE_TERMS}
+    return reference.FourierCurve(
+        term["mean"],
+        np.array([term["cos1"], term["cos2"]]),
+        np.array([term["sin1"], term["sin2"]]),
+    )
 
 
 class TrackingPerson:
@@ -336,18 +382,22 @@ class TrackingPerson:
         self._k = stiff
         self._b = stiff * math.sqrt(leg_length_m / GRAVITY)
         n = PHASE_BINS
-        foot = reference.HIP.table(n) - reference.KNEE.table(n) + reference.ANKLE.table(n)
-        self._tables = DEG * np.array(
-            [
-                reference.HIP.table(n),
-                reference.HIP.table(n, derivative=True),
-                reference.KNEE.table(n),
-                reference.KNEE.table(n, derivative=True),
-                reference.ANKLE.table(n),
-                foot,
-            ]
-        )
         g = self.gains
+        curves = {}
+        for joint, normative in (
+            ("hip", reference.HIP),
+            ("knee", reference.KNEE),
+            ("ankle", reference.ANKLE),
+        ):
+            offset = reference_offset(g, joint)
+            curves[joint] = normative.table(n) + offset.table(n)
+            curves[joint + "_d"] = normative.table(n, derivative=True) + offset.table(
+                n, derivative=True
+            )
+        foot = curves["hip"] - curves["knee"] + curves["ankle"]
+        self._tables = DEG * np.array(
+            [curves["hip"], curves["hip_d"], curves["knee"], curves["knee_d"], curves["ankle"], foot]
+        )
         k, b = self._k, self._b
         self._gains = np.array(
             [

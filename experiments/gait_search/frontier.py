@@ -20,6 +20,10 @@ at P for the scored window (the on-grid battery's switch, `../switch_robustness/
 six moments of a stride because the phase of the switch matters); such a walk adds only its
 fall's cost to its subject's.
 
+`--references` searches the person's reference offsets too (`sim.person.REFERENCE_OFFSETS`,
+the `*_ref_*_deg` gains, added to the subject's own in degrees, not multiplied): the result's
+``offsets_deg`` beside its ``log_factors``.
+
     python experiments/gait_search/frontier.py --workers 2             # about 12 min
     python experiments/gait_search/frontier.py --workers 2 --start frontier.json --out F2
     python experiments/gait_search/frontier.py --check frontier.json   # subjects 0-7, 1 min each
@@ -34,7 +38,7 @@ import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +50,7 @@ from bilo.errors import ConfigError
 from bilo.validation import check_range
 from sim.calibrate import ACCEPTED
 from sim.calibration import frontier_factors, scaled_gains
-from sim.person import TrackingGains
+from sim.person import REFERENCE_OFFSETS, TrackingGains
 from sim.subjects import subject
 from sim.walk import walk_until
 from sim.walker import Walker, WalkerConfig
@@ -67,9 +71,11 @@ RANGES = {
 DEFAULT_GAINS = [
     f.name
     for f in fields(TrackingGains)
-    if f.name not in ("foot_cd", "foot_cv", "min_swing_s", "startup_push")
+    if f.name not in ("foot_cd", "foot_cv", "min_swing_s", "startup_push", *REFERENCE_OFFSETS)
 ]
 BOUND = 0.7  # factors between exp(-0.7) = 0.5 and exp(0.7) = 2
+# `--references`: a search variable of 1 moves a reference offset by this many degrees.
+OFFSET_SCALE_DEG = 10.0
 
 
 def walk(
@@ -79,11 +85,14 @@ def walk(
     seconds: float,
     onset: float | None = None,
     delay: float = 0.0,
+    offsets: dict[str, float] | None = None,
 ) -> dict:
-    """One walk with the factors, `search._run`'s figures of the scored window: unassisted, or
-    with `onset` wearing the device, idle through the warm-up and `delay` s more, then powered
-    at `onset`."""
+    """One walk with the factors (and the reference `offsets`, degrees, added to the subject's
+    own), `search._run`'s figures of the scored window: unassisted, or with `onset` wearing the
+    device, idle through the warm-up and `delay` s more, then powered at `onset`."""
     gains = scaled_gains(number, log_factors)
+    if offsets:
+        gains = replace(gains, **{n: getattr(gains, n) + v for n, v in offsets.items()})
     if onset is None:
         walker = Walker(subject(number), gains=gains)
     else:
@@ -130,20 +139,39 @@ def cost(figures: dict) -> float:
     return total
 
 
-def _walk_job(job: tuple[int, dict[str, float], float, float, float | None, float]) -> dict:
+def _walk_job(
+    job: tuple[int, dict[str, float], float, float, float | None, float, dict[str, float]],
+) -> dict:
     return walk(*job)
+
+
+def result_offsets(path: Path) -> dict[str, float]:
+    """The reference offsets (degrees) of a result file written with `--references`; none for
+    one written without."""
+    try:
+        offsets = json.loads(path.read_text()).get("offsets_deg", {})
+        values = {n: float(v) for n, v in offsets.items()}
+    except (OSError, ValueError, AttributeError, TypeError) as exc:
+        raise ConfigError(f"offsets: {path} is not a frontier result ({exc!r})") from None
+    unknown = sorted(set(values) - set(REFERENCE_OFFSETS))
+    if unknown:
+        raise ConfigError(f"offsets: {path} names no such reference offsets: {', '.join(unknown)}")
+    return values
 
 
 def search(args: argparse.Namespace) -> dict:
     names = args.gains
+    references = list(REFERENCE_OFFSETS) if args.references else []
     options = {
         "seed": args.seed,
-        "bounds": [-BOUND, BOUND],
+        "bounds": [-args.bound, args.bound],
         "popsize": args.popsize,
         "verbose": -9,
     }
     start = frontier_factors(args.start) if args.start else {}
+    start_offsets = result_offsets(args.start) if args.start else {}
     x0 = [start.get(name, 0.0) for name in names]
+    x0 += [start_offsets.get(name, 0.0) / OFFSET_SCALE_DEG for name in references]
     es = cma.CMAEvolutionStrategy(x0, args.sigma, options)
     best: dict = {"cost": math.inf}
     done = 0
@@ -156,10 +184,14 @@ def search(args: argparse.Namespace) -> dict:
             if done == 0:
                 # The start (the subjects' own gains by default) is the first candidate.
                 candidates[0] = np.array(x0)
-            factors = [dict(zip(names, map(float, x), strict=True)) for x in candidates]
+            factors = [dict(zip(names, map(float, x[: len(names)]), strict=True)) for x in candidates]
+            offsets = [
+                {r: float(v) * OFFSET_SCALE_DEG for r, v in zip(references, x[len(names) :])}
+                for x in candidates
+            ]
             jobs = [
-                (n, f, args.warmup, args.seconds, p, d)
-                for f in factors
+                (n, f, args.warmup, args.seconds, p, d, o)
+                for f, o in zip(factors, offsets, strict=True)
                 for n in args.subjects
                 for p, d in conditions
             ]
@@ -171,7 +203,13 @@ def search(args: argparse.Namespace) -> dict:
                 c = sum(cost(w) for w in mine) / len(args.subjects)
                 costs.append(c)
                 if c < best["cost"]:
-                    best = {"cost": c, "evaluation": done + i + 1, "log_factors": f, "walks": mine}
+                    best = {
+                        "cost": c,
+                        "evaluation": done + i + 1,
+                        "log_factors": f,
+                        "offsets_deg": offsets[i],
+                        "walks": mine,
+                    }
             es.tell(candidates, costs)
             done += len(candidates)
             unassisted = [w for w in best["walks"] if w["onset"] is None]
@@ -188,7 +226,8 @@ def search(args: argparse.Namespace) -> dict:
 
 def check(path: Path, numbers: list[int], args: argparse.Namespace) -> None:
     log_factors = frontier_factors(path)
-    jobs = [(n, log_factors, args.warmup, args.seconds, None, 0.0) for n in numbers]
+    offsets = result_offsets(path)
+    jobs = [(n, log_factors, args.warmup, args.seconds, None, 0.0, offsets) for n in numbers]
     with ProcessPoolExecutor(args.workers) as pool:
         walks = list(pool.map(_walk_job, jobs))
     print("| subject | fell | speed | stride | toe off | moment | power | net | double support |")
@@ -231,6 +270,15 @@ def main() -> None:
         default=[0.0],
         metavar="D",
         help="switch the worn walks on D s after the warm-up (each D for each P)",
+    )
+    parser.add_argument(
+        "--references",
+        action="store_true",
+        help="also search the person's reference offsets (`sim.person.REFERENCE_OFFSETS`), "
+        f"added to the subjects' own, {OFFSET_SCALE_DEG:g} degrees per unit of the search",
+    )
+    parser.add_argument(
+        "--bound", type=float, default=BOUND, help=f"search bound (default {BOUND})"
     )
     parser.add_argument("--start", type=Path, help="start from a result's factors (its JSON)")
     parser.add_argument("--out", type=Path, default=HERE / "frontier.json")

@@ -3,9 +3,18 @@
 import numpy as np
 import pytest
 
+from sim import reference
 from sim.forceplate import GaitEvent
 from sim.person import (
+    ANKLE,
     CONTRA_HEEL_STRIKE,
+    DEG,
+    FOOT,
+    HIP,
+    KNEE,
+    KNEE_D,
+    PHASE_BINS,
+    REFERENCE_OFFSETS,
     REFERENCE_TOE_OFF,
     STARTUP_S,
     TrackingGains,
@@ -48,6 +57,27 @@ def test_other_heel_strike_moves_stance_leg_to_push_off() -> None:
     person.stance["l"] = False
     person._heel_strike("l", 0.66)
     assert person.reference_phase("r", 0.66) == pytest.approx(0.6)
+
+
+def test_reference_offsets_move_the_persons_own_curves() -> None:
+    normative = _person(TrackingGains(**dict.fromkeys(REFERENCE_OFFSETS, 0.0)))._tables
+    own = _person(TrackingGains(knee_ref_mean_deg=2.0, knee_ref_cos1_deg=1.0, ankle_ref_sin2_deg=3.0))
+    tables = own._tables
+    quarter = PHASE_BINS // 4  # s = 0.25: cos(2 pi s) = 0, sin(4 pi s) = 0
+    eighth = PHASE_BINS // 8  # s = 0.125: sin(4 pi s) = 1
+    assert tables[KNEE, 0] - normative[KNEE, 0] == pytest.approx(3.0 * DEG)
+    assert tables[KNEE, quarter] - normative[KNEE, quarter] == pytest.approx(2.0 * DEG)
+    # d/ds of cos(2 pi s) at s = 0.25 is -2 pi: the derivative row is per stride.
+    assert tables[KNEE_D, quarter] - normative[KNEE_D, quarter] == pytest.approx(-2 * np.pi * DEG)
+    assert tables[ANKLE, eighth] - normative[ANKLE, eighth] == pytest.approx(3.0 * DEG)
+    # The swing foot's pitch follows the own angles: hip - knee + ankle.
+    assert tables[FOOT, 0] - normative[FOOT, 0] == pytest.approx(-3.0 * DEG)
+    assert tables[FOOT, eighth] - normative[FOOT, eighth] == pytest.approx(
+        (3.0 - 2.0 - np.cos(np.pi / 4)) * DEG
+    )
+    np.testing.assert_array_equal(tables[HIP], normative[HIP])
+    # Zero offsets are Winter's curves.
+    np.testing.assert_allclose(normative[KNEE], reference.KNEE.table(PHASE_BINS) * DEG)
 
 
 def _tick(person: TrackingPerson, time: float, events: list[GaitEvent]) -> None:
