@@ -33,8 +33,9 @@ and two harmonics, `reference_offset`, the `*_ref_*_deg` gains), searched with t
 (`experiments/gait_search/frontier.py --references`). Winter's curves are an ensemble average of
 people, not the motion this body's dynamics carry: tracked as they are, the PD laws fight the
 body's own swing and roll-over, and the joints do several times a person's work. Offsets of a
-few degrees, with the angles still within 8 degrees RMS of Winter's (the searches' penalty
-measures against the normative curves), halved the net metabolic power (2026-12-21,
+few degrees, with the angles still within about 8 degrees RMS of Winter's (the search's penalty
+measures against the normative curves), took the net metabolic power from 7.4-8.5 W/kg to
+4.3-4.5 (60 s walks of subjects 0-15 on the shared gains; 2026-12-21,
 `experiments/gait_search/README.md`).
 
 Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
@@ -396,7 +397,7 @@ class TrackingPerson:
             )
         foot = curves["hip"] - curves["knee"] + curves["ankle"]
         self._tables = DEG * np.array(
-            [curves["hip"], curves["hip_d"], curves["knee"], curves["knee_d"], curves["ankle"], foot]
+            [curves[name] for name in ("hip", "hip_d", "knee", "knee_d", "ankle")] + [foot]
         )
         k, b = self._k, self._b
         self._gains = np.array(

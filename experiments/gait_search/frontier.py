@@ -184,9 +184,14 @@ def search(args: argparse.Namespace) -> dict:
             if done == 0:
                 # The start (the subjects' own gains by default) is the first candidate.
                 candidates[0] = np.array(x0)
-            factors = [dict(zip(names, map(float, x[: len(names)]), strict=True)) for x in candidates]
+            factors = [
+                dict(zip(names, map(float, x[: len(names)]), strict=True)) for x in candidates
+            ]
             offsets = [
-                {r: float(v) * OFFSET_SCALE_DEG for r, v in zip(references, x[len(names) :])}
+                {
+                    r: float(v) * OFFSET_SCALE_DEG
+                    for r, v in zip(references, x[len(names) :], strict=True)
+                }
                 for x in candidates
             ]
             jobs = [

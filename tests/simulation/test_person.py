@@ -60,8 +60,18 @@ def test_other_heel_strike_moves_stance_leg_to_push_off() -> None:
 
 
 def test_reference_offsets_move_the_persons_own_curves() -> None:
-    normative = _person(TrackingGains(**dict.fromkeys(REFERENCE_OFFSETS, 0.0)))._tables
-    own = _person(TrackingGains(knee_ref_mean_deg=2.0, knee_ref_cos1_deg=1.0, ankle_ref_sin2_deg=3.0))
+    zero = dict.fromkeys(REFERENCE_OFFSETS, 0.0)
+    normative = _person(TrackingGains(**zero))._tables
+    own = _person(
+        TrackingGains(
+            **{
+                **zero,
+                "knee_ref_mean_deg": 2.0,
+                "knee_ref_cos1_deg": 1.0,
+                "ankle_ref_sin2_deg": 3.0,
+            }
+        )
+    )
     tables = own._tables
     quarter = PHASE_BINS // 4  # s = 0.25: cos(2 pi s) = 0, sin(4 pi s) = 0
     eighth = PHASE_BINS // 8  # s = 0.125: sin(4 pi s) = 1
