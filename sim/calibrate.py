@@ -162,6 +162,9 @@ def walk_figures(
     walk_until(walker, config.warmup_s, TICKS)
     if onset is not None and not walker.fell:
         walker.set_device("powered", onset)
+    # The start-up from standstill costs more than steady walking: like the gait figures, the
+    # net power is of the scored window only.
+    walker.metabolics.reset_totals()
     start_t, start_x = walker.time, float(walker.data.qpos[0])
     walk_until(walker, total, TICKS)
     out: dict[str, Any] = {
