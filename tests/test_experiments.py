@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from sim.person import REFERENCE_OFFSETS
+
 ROOT = Path(__file__).parents[1]
 
 pytestmark = pytest.mark.slow
@@ -107,6 +109,13 @@ def test_gait_frontier(tmp_path: Path) -> None:
     walks = json.loads((tmp_path / "worn.json").read_text())["walks"]
     assert [(w["onset"], w["delay_s"]) for w in walks] == [(None, 0.0), (0.3, 0.0), (0.3, 0.5)]
     assert all(w["net"] > 0 for w in walks)
+    refs = [*args[:-1], str(tmp_path / "refs.json"), "--references", "--start", str(found)]
+    assert "2 evaluations: best cost" in _run("gait_search/frontier.py", *refs)
+    record = json.loads((tmp_path / "refs.json").read_text())
+    assert set(record["offsets_deg"]) == set(REFERENCE_OFFSETS)
+    assert record["log_factors"].keys() == json.loads(found.read_text())["log_factors"].keys()
+    check = ["--check", str(tmp_path / "refs.json"), "--check-subjects", "0", *short]
+    assert "| 0 | no |" in _run("gait_search/frontier.py", *check)
 
 
 def test_walk_benchmark(tmp_path: Path) -> None:
