@@ -198,9 +198,10 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
     """The subject's breath model: its tau, noise SD from its SNR, plus the user's options.
 
     The SNR is applied to a person's gross cost (standing plus
-    `bilo.breath.PERSON_UNPOWERED_NET_W_PER_KG`), not to the walker's: the walker's net cost is
-    about twice a person's (its controller does twice a person's joint work), and a cart's
-    breath-to-breath noise does not grow with the metabolic rate (physiology.md).
+    `bilo.breath.PERSON_UNPOWERED_NET_W_PER_KG`), not to the walker's: the walker's net cost in
+    the unpowered device is not a person's (5.3-5.6 W/kg for subjects 0-7 against the seed's
+    4.1), and a cart's breath-to-breath noise does not grow with the metabolic rate
+    (physiology.md).
     """
     gross = terrain.standing_w_per_kg + PERSON_UNPOWERED_NET_W_PER_KG
     return subject_breathing(subject.tau_s, gross / subject.snr, options)

@@ -80,10 +80,11 @@ def test_same_seed_same_breaths(terrain):
 def test_noise_follows_the_subjects_snr_on_a_persons_cost(terrain):
     person = subject(0)
     breathing = breathing_of(person, terrain, {"noise": "student-t"})
-    # A person's gross cost in the unpowered device, 1.4 + 4.08 W/kg, not the walker's 10.3.
+    # A person's gross cost in the unpowered device, 1.4 + 4.08 W/kg, not the walker's 6.8.
+    person_gross = 1.4 + 0.80 / 0.196
     assert terrain.standing_w_per_kg == 1.4
-    assert breathing.noise_sd * person.snr == pytest.approx(1.4 + 0.80 / 0.196)
-    assert terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg > 9.0
+    assert breathing.noise_sd * person.snr == pytest.approx(person_gross)
+    assert terrain.standing_w_per_kg + terrain.unpowered_net_w_per_kg > person_gross + 1.0
     assert breathing.tau_s == person.tau_s and breathing.noise == "student-t"
     # A cart of a given noise in W/kg overrides the SNR's.
     assert breathing_of(person, terrain, {"noise_sd": 1.35}).noise_sd == 1.35

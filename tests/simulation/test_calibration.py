@@ -118,10 +118,12 @@ def tiny_search() -> CalibrationConfig:
 def test_the_search_is_deterministic_and_never_worse_than_the_shared_gains(
     tiny_search: CalibrationConfig,
 ) -> None:
-    first = calibrate(12, tiny_search)
+    # Subject 6 misses its targets on the shared gains (it walks at 1.156 m/s, under 1.16).
+    first = calibrate(6, tiny_search)
+    assert first.start_cost > 0.0
     assert first.evaluations == 9
     assert first.cost <= first.start_cost
-    assert first == calibrate(12, tiny_search)
+    assert first == calibrate(6, tiny_search)
     assert first.gains == gains_of(tuple(first.factors[n] for n in CALIBRATED))
 
 

@@ -25,8 +25,11 @@ def test_force_plate_events_match_true_contact_changes() -> None:
     assert check.ok, check
     # Contact runs under 20 ms are merged, not reported as events. With the present gains they
     # come at push-off (the toe leaves the floor and touches it again for a few milliseconds just
-    # before toe off), in most strides but not more than once per stride of a leg.
-    assert check.blips <= 0.5 * check.true_events
+    # before toe off), in most strides but not more than once per stride of a leg. A brush is two
+    # runs (the short lift and the short touch) and a leg's stride two true events, so at most
+    # one brush per stride of a leg is as many blips as true events (subject 0 over 10 minutes:
+    # 1344 against 2036).
+    assert check.blips <= check.true_events
 
 
 def test_bare_clock_steps_a_copy_of_the_walk_after_each_chunk() -> None:
