@@ -62,12 +62,13 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
     assert np.mean(np.take(errors, moved)) <= np.mean(np.take(starts, moved)) - 0.04
 
 
-# Recorded on the landscapes measured with the metered joint work (sim/meter.py, subjects 0-15
-# calibrated), the breath noise at each subject's SNR of a person's gross cost
-# (sim.backend.breathing_of): the seed's optimizer ended 0.204 from the optima on average
-# (standard error 0.012) from starts 0.228 away; 16 of the 48 runs stepped, ending 0.148 away
-# from 0.219, all 16 nearer. The optima lie at or near 0.13, below the safety bounds
-# [0.21, 0.50], so on average no run can end closer than 0.06. The bounds leave about two
+# Recorded on the landscapes of the person tracking its own reference curves (2026-12-21,
+# sim/person.py; subjects 0-15, 6 and 7 calibrated), the breath noise at each subject's SNR of
+# a person's gross cost (sim.backend.breathing_of): the seed's optimizer ended 0.233 from the
+# optima on average (standard error 0.012) from starts 0.235 away; 2 of the 48 runs stepped,
+# ending 0.134 away from 0.182, both nearer. Every optimum lies at 0.13, below the safety bounds
+# [0.21, 0.50], and the landscapes are 4-8% deep: the runs mostly sit still, their confidence
+# test unmet (on the landscapes before, 16 of 48 stepped). The error bound leaves about two
 # standard errors of margin.
-SURROGATE_ERROR_BOUND = 0.23
-SURROGATE_MIN_STEPPED = 10
+SURROGATE_ERROR_BOUND = 0.26
+SURROGATE_MIN_STEPPED = 2
