@@ -40,7 +40,8 @@ measures against the normative curves), took the net metabolic power from 7.4-8.
 
 Gait events come from the force plates. A heel strike counts only with the swing foot ahead and
 after `min_swing_s` of swing. A stance leg swings once its foot has left the floor and the other
-leg is in stance, so a toe off just before the other heel strike waits for it. When the other
+leg is in stance, so a toe off just before the other heel strike waits for it, and not early in
+its stance (`MIN_STANCE`), where a foot that leaves the floor has bounced. When the other
 heel lands early, the stance leg's references go on from the normative phase of that event
 (`CONTRA_HEEL_STRIKE`), so that its push-off falls in double support.
 
@@ -55,7 +56,13 @@ phase bin moves towards the normative moment minus the rest of the device's torq
 that bin, with a time constant of `adapt_strides` strides (a subject parameter). Adapted, the
 person's and the device's moments add up to the normative one: people keep their net ankle
 moment nearly invariant with a powered orthosis and let it do part of the work (Kao, Lewis and
-Ferris 2010, J Biomech 43:203-209).
+Ferris 2010, J Biomech 43:203-209). The adaptation is one-sided: the person learns to let the
+device work over many strides, but where the device helped less in the last stride than the
+feedforward counts on, it takes the effort back at the next heel strike (our assumption: a
+missing push is felt within the stride). Taken back at the subject's slow rate, the effort the
+device had taken over was missing for several strides when the assistance stopped, and 6 of 56
+walks from onset 0.13 to 0.58 fell (subjects 1, 4, 5; 2026-12-21,
+`experiments/switch_robustness/`).
 
 Why route (a) is the default: it was the first that walked, and its landscapes are measured and
 shipped. Route (b), `sim.reflex.ReflexPerson` (muscles with compliant tendons under Geyer and
@@ -91,6 +98,11 @@ DEG = math.pi / 180.0
 REFERENCE_TOE_OFF = 0.62
 # The other leg's heel strike in the normative stride (Winter 1991: at about 50%).
 CONTRA_HEEL_STRIKE = 0.5
+# A foot that leaves the floor within this fraction of the preferred stride after its heel strike
+# has bounced, not toed off (stance lasts about 60% of a stride): its leg stays in stance. Swinging
+# it sent a loaded leg into swing when it landed again, and the walker fell within a stride
+# (subjects 1, 4 and 5 on losing the device's assistance, 2026-12-21).
+MIN_STANCE = 0.25
 # The push-off's extra feedforward from standstill (`startup_push`) fades to nothing over this
 # time; the searched gaits settle within it (module docstring).
 STARTUP_S = 10.0
@@ -496,7 +508,8 @@ class TrackingPerson:
         self._adapt(side)
 
     def _adapt(self, side: str) -> None:
-        """Move the ankle feedforward towards the normative moment less the device's torque."""
+        """Move the ankle feedforward towards the normative moment less the device's torque:
+        at once where the device helped less in the last stride, else by `adapt_rate`."""
         leg = SIDES.index(side)
         count = self._exo_count[leg]
         seen = count > 0
@@ -505,7 +518,9 @@ class TrackingPerson:
         # With the reflex's share, the person's ankle moment plus the device's stays normative
         # once adapted.
         target = np.minimum(self._moment - (1.0 - self.reflex_unloading) * exo, 0.0)
-        self._ff[leg] += self.adapt_rate * (target - self._ff[leg])
+        ff = self._ff[leg]
+        # Plantarflexor moments are negative: a target below the feedforward is help withdrawn.
+        self._ff[leg] = np.where(target < ff, target, ff + self.adapt_rate * (target - ff))
         self._exo_sum[leg] = 0.0
         count[:] = 0.0
 
@@ -529,13 +544,15 @@ class TrackingPerson:
                 if ahead and swing_time > g.min_swing_s:
                     self._heel_strike(side, time)
         # A stance foot that has left the floor starts its swing once the other leg carries the
-        # body. A toe off is kept until then rather than dropped: when it came just before the
-        # other heel strike, dropping it left the leg on stance control in the air, with no step.
+        # body, and not in the first MIN_STANCE of its stance. A toe off is kept until then
+        # rather than dropped: when it came just before the other heel strike, dropping it left
+        # the leg on stance control in the air, with no step.
         stance, unloaded = self.stance, self._unloaded
-        if unloaded["r"] and stance["r"] and stance["l"]:
+        settled = MIN_STANCE * self.stride_time
+        if unloaded["r"] and stance["r"] and stance["l"] and time - self.last_hs["r"] > settled:
             stance["r"] = False
             self.last_to["r"] = time
-        if unloaded["l"] and stance["l"] and stance["r"]:
+        if unloaded["l"] and stance["l"] and stance["r"] and time - self.last_hs["l"] > settled:
             stance["l"] = False
             self.last_to["l"] = time
         # Stride-averaged walking speed for the push-off term (first-order, ~1 stride).
