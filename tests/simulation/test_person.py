@@ -13,6 +13,7 @@ from sim.person import (
     HIP,
     KNEE,
     KNEE_D,
+    MIN_STANCE,
     PHASE_BINS,
     REFERENCE_OFFSETS,
     REFERENCE_TOE_OFF,
@@ -121,6 +122,45 @@ def test_loaded_stance_foot_does_not_swing() -> None:
     # A toe-brushing blip (toe off, then heel strike again) leaves the leg loaded and in stance.
     _tick(person, 0.70, [GaitEvent(0.69, "r", "toe_off"), GaitEvent(0.70, "r", "heel_strike")])
     assert person.stance["r"]
+
+
+def test_foot_that_leaves_the_floor_early_in_stance_has_bounced() -> None:
+    person = _person()
+    person.reset(0.0)
+    settled = MIN_STANCE * 1.1
+    # The right heel struck at t = 0; its foot leaves the floor before MIN_STANCE of the stride:
+    # the leg stays in stance ...
+    _tick(person, 0.5 * settled, [GaitEvent(0.5 * settled, "r", "toe_off")])
+    assert person.stance == {"r": True, "l": True}
+    # ... and swings once that time is past with the foot still off the floor.
+    _tick(person, settled + 0.01, [])
+    assert person.stance == {"r": False, "l": True}
+    assert person.last_to["r"] == settled + 0.01
+    # A foot that lands again before then stays in stance.
+    person.reset(0.0)
+    _tick(person, 0.3 * settled, [GaitEvent(0.3 * settled, "r", "toe_off")])
+    _tick(person, 0.6 * settled, [GaitEvent(0.6 * settled, "r", "heel_strike")])
+    _tick(person, settled + 0.01, [])
+    assert person.stance == {"r": True, "l": True}
+
+
+def test_feedforward_takes_back_at_once_the_effort_a_device_stops_giving() -> None:
+    person = _person()  # adapt_strides 20: rate 0.05; reflex_unloading 0.5
+    normative = person._moment.copy()  # plantarflexion negative
+    device = -10.0 * (normative < 0)  # N m of plantarflexion in the bins that have any
+    # A stride with the device: the feedforward relaxes 5% of the way to the normative moment
+    # less half the device's torque (the reflex takes the other half at once), never to a
+    # dorsiflexor moment.
+    person._exo_sum[0] = device
+    person._exo_count[0] = 1.0
+    person._adapt("r")
+    target = np.minimum(normative + 5.0 * (normative < 0), 0.0)
+    np.testing.assert_allclose(person._ff[0], normative + 0.05 * (target - normative))
+    assert np.all(person._ff[0] > normative - 1e-12) and np.any(person._ff[0] > normative + 0.2)
+    np.testing.assert_array_equal(person._ff[1], normative)
+    # A stride without it: back to the normative moment at the next heel strike, not by 5%.
+    person._adapt("r")
+    np.testing.assert_array_equal(person._ff[0], normative)
 
 
 def test_push_off_scales_with_the_speed_error_and_a_fading_startup() -> None:
