@@ -192,16 +192,19 @@ def test_the_device_is_fitted_to_each_persons_gait() -> None:
     assert fitted.assist_fraction == 0.3
 
 
-# The cases that fell with the gains shipped before 2026-12-15 (experiments/switch_robustness).
-def test_losing_the_assistance_at_once_does_not_trip_the_walker() -> None:
+# Cases that fell (experiments/switch_robustness): subject 6 with the gains shipped before
+# 2026-12-15; subject 5, 4 s after the jump, before the person took back at once the effort the
+# device stopped giving (2026-12-21).
+@pytest.mark.parametrize("number, hold_s", [(6, 200.0), (5, 300.0)])
+def test_losing_the_assistance_at_once_does_not_trip_the_walker(number: int, hold_s: float) -> None:
     # Minutes at the most assisted onset, then at once none: the person's adapted feedforward
-    # leaves it a weak push-off for a stride or two.
+    # leaves it a weak push-off for a stride.
     config = WalkerConfig()
-    walker = Walker(subject(6), config, exo=config.fitted_exo())
-    outcome = switch(walker, 0.13, 200.0, 0.58, 20.0)
+    walker = Walker(subject(number), config, exo=config.fitted_exo())
+    outcome = switch(walker, 0.13, hold_s, 0.58, 20.0)
     assert not outcome.fell
-    assert outcome.switched_at_s == pytest.approx(220.0, abs=0.2)
-    assert walker.time == pytest.approx(240.0, abs=0.2)
+    assert outcome.switched_at_s == pytest.approx(20.0 + hold_s, abs=0.2)
+    assert walker.time == pytest.approx(40.0 + hold_s, abs=0.2)
 
 
 def test_switching_the_assistance_on_mid_stance_does_not_trip_the_walker() -> None:
