@@ -67,8 +67,8 @@ walks from onset 0.13 to 0.58 fell (subjects 1, 4, 5; 2026-12-21,
 Why route (a) is the default: it was the first that walked, and its landscapes are measured and
 shipped. Route (b), `sim.reflex.ReflexPerson` (muscles with compliant tendons under Geyer and
 Herr's reflexes), is the second `Person` (`bilo walk --person reflex`); it meets the issue's gait
-ranges where this one does not, but its metabolic power is as far from a person's and the device
-helps it only at early onsets (`experiments/reflex_search/README.md`).
+ranges too, but its metabolic power (7.3-7.7 W/kg net) is further from a person's than this one's
+and the device helps it only at early onsets (`experiments/reflex_search/README.md`).
 `experiments/walk_benchmark/README.md` has what route (a) measures.
 """
 
@@ -404,9 +404,11 @@ class TrackingPerson:
         ):
             offset = reference_offset(g, joint)
             curves[joint] = normative.table(n) + offset.table(n)
-            curves[joint + "_d"] = normative.table(n, derivative=True) + offset.table(
-                n, derivative=True
-            )
+            # The ankle's laws track no reference rate: its swing holds the foot's pitch.
+            if joint != "ankle":
+                curves[joint + "_d"] = normative.table(n, derivative=True) + offset.table(
+                    n, derivative=True
+                )
         foot = curves["hip"] - curves["knee"] + curves["ankle"]
         self._tables = DEG * np.array(
             [curves[name] for name in ("hip", "hip_d", "knee", "knee_d", "ankle")] + [foot]
