@@ -66,6 +66,7 @@ class RecordWriter:
     def __init__(self, path: Path, *, fsync: bool = False) -> None:
         self.path = path
         self._fsync = fsync
+        _drop_cut_line(path)
         self._file: TextIO = path.open("a", encoding="utf-8")
         self.count = 0
 
@@ -89,6 +90,17 @@ class RecordWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _drop_cut_line(path: Path) -> None:
+    """Cut a final line a crash left without its newline, so that lines appended on resuming
+    do not join it into one that no reader can parse."""
+    if not path.exists():
+        return
+    with path.open("rb+") as handle:
+        data = handle.read()
+        if data and not data.endswith(b"\n"):
+            handle.truncate(data.rfind(b"\n") + 1)
 
 
 def collect(rows: Iterable[dict[str, Any]], path: Path | None) -> list[dict[str, Any]]:

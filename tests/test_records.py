@@ -25,3 +25,14 @@ def test_collect_writes_each_row_before_the_next_is_made(tmp_path: Path) -> None
 def test_collect_without_a_path_only_collects(tmp_path: Path) -> None:
     assert records.collect(iter([{"a": 1}]), None) == [{"a": 1}]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_appending_after_a_crash_drops_the_cut_line(tmp_path):
+    # A crash between two writes of one line leaves it without its newline; a resumed run's
+    # writer must not join the next line onto it.
+    path = tmp_path / "breaths.jsonl"
+    path.write_text('{"k": 1}\n{"k": 2, "y": 0.5')
+    with records.RecordWriter(path) as writer:
+        writer.append({"k": 2})
+    assert list(records.read_records(path)) == [{"k": 1}, {"k": 2}]
+    assert path.read_text() == '{"k": 1}\n{"k": 2}\n'
