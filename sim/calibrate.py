@@ -14,6 +14,7 @@ least
     C = \sum_k \left(\frac{\mathrm{miss}_k}{s_k}\right)^2
         + \sum_w 100\,(1.2 - \mathrm{walked}_w)
         + \lambda \sum_i \left(\frac{f_i - 1}{0.1}\right)^2
+        + \frac{E}{0.1\,\mathrm{W/kg}} \cdot \frac{1.2\,\mathrm{m/s}}{v}
 
 * :math:`\mathrm{miss}_k`: how far figure k of an unassisted walk without a device
   (`CalibrationConfig.warmup_s` of warm-up, then `measure_s` scored) lies outside its target
@@ -21,13 +22,19 @@ least
   an hour-long walk stay inside the range; :math:`s_k` the miss that costs 1;
 * :math:`\mathrm{walked}_w`: the fraction walked of each walk that fell, the unassisted one and
   one per onset in `ASSISTED_ONSETS` (the fitted device switched on after the warm-up);
-* :math:`\lambda` (`REGULARIZATION`): keeps the subject near the shared gains.
+* :math:`\lambda` (`REGULARIZATION`): keeps the subject near the shared gains;
+* :math:`E \cdot 1.2/v`: the unassisted walk's net metabolic power E (W/kg) at its speed v,
+  taken to the belt's 1.2 m/s (the cost per metre walked, times 1.2), weighted by
+  `EFFORT_WEIGHT`: among gaits inside the targets, the person takes the least effortful one,
+  as people do (Selinger et al. 2015, Curr Biol 25:2452, who found walkers re-optimizing their
+  gait for energy within minutes), as the shared gains' search has net power in its cost
+  (`experiments/gait_search/`). Per metre rather than per second so that walking slower is not
+  a way to spend less.
 
-The factors are held within `MAX_CHANGE` of 1. A subject whose shared gains already cost nothing
-beyond the regularization keeps them (its calibration says so, with factors of 1). The net
-metabolic power is not a target: it is what the model measures of the calibrated person, not a
-figure to fit the person to. The walks are deterministic, so a calibration is reproducible from
-its subject, key and `CalibrationConfig`.
+The factors are held within `MAX_CHANGE` of 1. Net metabolic power is a slope in the cost, never
+a target range: the search lowers it where it can without leaving the gait's targets, and the
+figure it ends on is what the model measures of that person. The walks are deterministic, so a
+calibration is reproducible from its subject, key and `CalibrationConfig`.
 """
 
 import math
@@ -69,15 +76,23 @@ ACCEPTED = {
 }
 # figure: (low, high, s): the accepted range narrowed by a margin, and the miss that costs 1.
 # Toe off's margin (0.003) is several times the difference between a 2-minute window's figure
-# and an hour's (at most 0.0005 for subjects 0-7 on the shared gains).
+# and an hour's (at most 0.0005 for subjects 0-7 on the shared gains). Speed's is the belt's
+# 1.2 m/s within 0.02: a person on a treadmill walks at the belt's speed, and the model's cost
+# per metre rises with speed over 1.15-1.25 m/s, so that with a band as wide as the accepted
+# range the least effort walks at its slow edge (subjects 0 and 2 at 1.157 m/s over an hour,
+# 1.185 and 1.166 before the effort was in the cost).
 TARGETS = {
-    "speed_mps": (1.16, 1.24, 0.01),
+    "speed_mps": (1.18, 1.22, 0.01),
     "stride_time_s": (0.97, 1.23, 0.01),
     "toe_off_fraction": (0.583, 0.677, 0.001),
     "peak_ankle_moment_nm_per_kg": (1.25, 1.75, 0.02),
     "peak_ankle_power_w_per_kg": (2.2, 4.3, 0.1),
 }
 ASSISTED_ONSETS = (0.10, 0.35)
+# Cost per W/kg of effort (taken to 1.2 m/s): 0.1 W/kg weighs as a 0.01 m/s miss of speed, and
+# 0.01 W/kg as much as moving one factor by 14% from the shared gains.
+EFFORT_WEIGHT = 10.0
+BELT_SPEED_MPS = 1.2
 FALL_COST = 100.0
 TICKS = 250
 
@@ -149,6 +164,15 @@ def regularization(factors: Sequence[float]) -> float:
     return REGULARIZATION * sum(((f - 1.0) / 0.1) ** 2 for f in factors)
 
 
+def effort_cost(figures: dict[str, float]) -> float:
+    """The effort's part of the cost: `EFFORT_WEIGHT` * net W/kg * 1.2 m/s / speed; 0 for a
+    walk without figures (it fell, and its fall costs)."""
+    net, speed = figures.get("metabolic_net_w_per_kg"), figures.get("speed_mps")
+    if net is None or speed is None or not (math.isfinite(net) and speed > 0.0):
+        return 0.0
+    return EFFORT_WEIGHT * net * BELT_SPEED_MPS / speed
+
+
 def walk_figures(
     number: int, gains: TrackingGains, config: CalibrationConfig, onset: float | None
 ) -> dict[str, Any]:
@@ -193,14 +217,13 @@ def _walk_job(job: tuple[int, TrackingGains, CalibrationConfig, float | None]) -
 class _Scored:
     factors: tuple[float, ...]
     cost: float
-    misses: float
     figures: dict[str, float]
 
 
 def _score(factors: tuple[float, ...], walks: list[dict[str, Any]]) -> _Scored:
     figures = next((w.get("figures", {}) for w in walks if w["onset"] is None), {})
-    misses = miss_cost(figures) + fall_cost(walks)
-    return _Scored(factors, misses + regularization(factors), misses, figures)
+    cost = miss_cost(figures) + fall_cost(walks) + effort_cost(figures) + regularization(factors)
+    return _Scored(factors, cost, figures)
 
 
 def calibrate(
@@ -235,7 +258,7 @@ def _search(
     shared = (1.0,) * len(CALIBRATED)
     start = score_all([shared])[0]
     best, evaluations = start, 1
-    if start.misses > 0.0 and config.evaluations > 1:
+    if config.evaluations > 1:
         es = cma.CMAEvolutionStrategy(
             np.zeros(len(CALIBRATED)),
             config.sigma,

@@ -15,6 +15,7 @@ from sim.calibrate import (
     CALIBRATED,
     CalibrationConfig,
     calibrate,
+    effort_cost,
     fall_cost,
     gains_of,
     miss_cost,
@@ -39,8 +40,8 @@ UNCALIBRATED = 40
 
 def test_miss_cost_is_zero_inside_the_targets_and_squared_outside() -> None:
     assert miss_cost(INSIDE) == 0.0
-    # 0.002 below toe off's 0.583, at 0.001 a unit: 4; 0.01 m/s above 1.24, at 0.01: 1.
-    off = {**INSIDE, "toe_off_fraction": 0.581, "speed_mps": 1.25}
+    # 0.002 below toe off's 0.583, at 0.001 a unit: 4; 0.01 m/s above 1.22, at 0.01: 1.
+    off = {**INSIDE, "toe_off_fraction": 0.581, "speed_mps": 1.23}
     assert miss_cost(off) == pytest.approx(5.0)
     assert miss_cost({**INSIDE, "peak_ankle_power_w_per_kg": math.nan}) == 100.0
 
@@ -50,6 +51,15 @@ def test_fall_and_regularization_costs() -> None:
     assert fall_cost(walks) == pytest.approx(70.0)
     assert regularization((1.0,) * 5) == 0.0
     assert regularization((1.1, 0.9, 1.0, 1.0, 1.0)) == pytest.approx(0.1)
+
+
+def test_effort_cost_is_net_power_per_metre_taken_to_the_belts_speed() -> None:
+    # 10 per W/kg: 4 W/kg at 1.2 m/s costs 40; the same power at 1.0 m/s is 4.8 W/kg at 1.2.
+    assert effort_cost({"metabolic_net_w_per_kg": 4.0, "speed_mps": 1.2}) == pytest.approx(40.0)
+    assert effort_cost({"metabolic_net_w_per_kg": 4.0, "speed_mps": 1.0}) == pytest.approx(48.0)
+    # A walk that fell has no figures: its fall costs, not its effort.
+    assert effort_cost({}) == 0.0
+    assert effort_cost({"metabolic_net_w_per_kg": 4.0, "speed_mps": 0.0}) == 0.0
 
 
 def test_gains_of_scales_only_the_calibrated_gains() -> None:
@@ -73,7 +83,8 @@ def test_subjects_0_to_15_ship_calibrations_of_the_present_code_within_their_tar
         found = calibration.shipped(number)
         assert found is not None, f"subject {number}: shipped calibration stale or missing"
         # The targets are the accepted ranges narrowed by margins; each miss is small.
-        assert found.cost < 1.0, number
+        assert miss_cost(found.figures) < 1.0, number
+        assert found.cost <= found.start_cost, number
         for name, (low, high) in ACCEPTED.items():
             assert low <= found.figures[name] <= high, (number, name)
         for f in found.factors.values():
@@ -118,9 +129,7 @@ def tiny_search() -> CalibrationConfig:
 def test_the_search_is_deterministic_and_never_worse_than_the_shared_gains(
     tiny_search: CalibrationConfig,
 ) -> None:
-    # Subject 6 misses its targets on the shared gains (it walks at 1.156 m/s, under 1.16).
     first = calibrate(6, tiny_search)
-    assert first.start_cost > 0.0
     assert first.evaluations == 9
     assert first.cost <= first.start_cost
     assert first == calibrate(6, tiny_search)
