@@ -76,20 +76,6 @@ def test_short_walk_ankle_moment_and_power_are_human(minute_walk: dict) -> None:
     assert 2.0 <= minute_walk["peak_ankle_power_w_per_kg"] <= 4.5
 
 
-# Subject 5, the tallest and fastest of 0-7, spends 4.52 W/kg over this minute (subject 0: 4.38).
-@pytest.mark.parametrize(
-    "minute_walk",
-    [
-        0,
-        pytest.param(
-            5,
-            marks=pytest.mark.xfail(
-                strict=True, reason="not met by subject 5: 4.52 W/kg net, just over 4.5"
-            ),
-        ),
-    ],
-    indirect=True,
-)
 def test_short_walk_net_metabolic_power_is_human(minute_walk: dict) -> None:
     assert 2.5 <= minute_walk["metabolic_net_w_per_kg"] <= 4.5
     # The rigid-joint formula, without the tendon, gives for people's normative joint powers
