@@ -56,20 +56,24 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
     assert errors_mean <= float(np.mean(starts))
     assert errors_mean <= SURROGATE_ERROR_BOUND
     # A loop that never steps would end where it started and pass the two bounds above; each run
-    # that steps must end nearer its optimum than it started.
+    # that steps must end nearer its optimum than it started, or within WITHIN of it (a run that
+    # starts closer to an interior optimum than one step can only land on its other side).
     moved = np.flatnonzero(stepped)
     assert len(moved) >= SURROGATE_MIN_STEPPED
-    assert np.all(np.take(errors, moved) < np.take(starts, moved))
+    ended, began = np.take(errors, moved), np.take(starts, moved)
+    assert np.all((ended < began) | (ended <= WITHIN))
 
 
-# Recorded on the landscapes of the person tracking its own reference curves, with a bounce
-# kept in stance and the effort a device stops giving taken back at once (2026-12-21,
-# sim/person.py; subjects 0-15, 6 and 7 calibrated), the breath noise at each subject's SNR of
-# a person's gross cost (sim.backend.breathing_of): the seed's optimizer ended 0.228 from the
-# optima on average (standard error 0.012) from starts 0.231 away; 4 of the 48 runs stepped,
-# each ending nearer (0.099 away on average, from 0.138). All optima but subject 7's (0.16) lie
-# at 0.13, below the safety bounds [0.21, 0.50], so a step ends at least 0.05 away, and the
-# landscapes are 3-8% deep: the runs mostly sit still, their confidence test unmet (before
-# 2026-12-21, 16 of 48 stepped). The error bound leaves about two standard errors of margin.
-SURROGATE_ERROR_BOUND = 0.26
+# Recorded on the landscapes of the least-effort calibrations (2026-12-25, sim/calibrate.py;
+# subjects 0-15), the breath noise at each subject's SNR of a person's gross cost
+# (sim.backend.breathing_of): the seed's optimizer ended 0.189 from the optima on average
+# (standard error 0.015) from starts 0.196 away; 7 of the 48 runs stepped, 6 ending nearer
+# (0.104 away on average, from 0.148) and one, started 0.017 from subject 0's optimum at 0.428,
+# on its other side 0.036 away. Most optima lie at 0.13, below the safety bounds [0.21, 0.50],
+# so a step there ends at least 0.08 away; subjects 0, 2, 8 and 14 have theirs at 0.42-0.43.
+# The landscapes are 3-8% deep: the runs mostly sit still, their confidence test unmet (4 of 48
+# stepped on the landscapes before, 16 of 48 before 2026-12-21). The error bound leaves about
+# two standard errors of margin.
+SURROGATE_ERROR_BOUND = 0.22
+WITHIN = 0.05
 SURROGATE_MIN_STEPPED = 2
