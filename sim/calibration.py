@@ -3,8 +3,8 @@
 The tracking person's gains (`sim.person.TrackingGains`) are dimensionless and shared by all
 subjects, who walk inside the accepted gait ranges of `physiology.md` on them, some only just.
 `sim.calibrate` searches a few of the gains per subject for the least effortful gait that lies
-inside the ranges with a margin, and stores the result as a `Calibration`. Every walker of that subject then walks
-with the calibrated gains (`gains_for`, called by `sim.walker.Walker`):
+inside the ranges with a margin, and stores the result as a `Calibration`. Every walker of that
+subject then walks with the calibrated gains (`gains_for`, called by `sim.walker.Walker`):
 
 1. the calibration shipped in the package (``sim/calibrations/subject-NNNN.json``, subjects
    0-15), if it was computed under the present key;
