@@ -170,14 +170,15 @@ def test_the_person_option_picks_who_walks_and_whose_landscape(reflex_terrain, m
 
 def test_the_backend_gives_a_setting_to_each_leg_at_its_heel_strike(terrain):
     backend = _noise_free(terrain)
-    backend.set_mode(Mode.POWERED, {"onset": 0.3})
+    backend.set_mode(Mode.POWERED, {"onset": 0.4})
     walker = backend.walker
     controller = walker.device.controller
-    # The right leg is early in a stance when the walker starts: the device, switched on from
-    # unpowered, leaves that stance unassisted (at once, its valve would open at S = 0.3).
-    assert walker.person.stance["r"] and controller.phase("r", walker.time) < 0.3
+    # The right leg is in a stance when the walker starts (at S = 0.36 for subject 0): the
+    # device, switched on from unpowered, leaves that stance unassisted (at once, its valve
+    # would open at S = 0.4, before toe off at about 0.59).
+    assert walker.person.stance["r"] and controller.phase("r", walker.time) < 0.4
     strikes = len([e for e in walker.events if e.side == "r" and e.kind == "heel_strike"])
-    while controller.phase("r", walker.time) < 0.45:
+    while controller.phase("r", walker.time) < 0.5:
         walker.step()
         assert not walker.device.valves_on[0]
     opened = False

@@ -86,7 +86,8 @@ def test_unpowered_device_never_pulls_over_strides(short_walk: dict) -> None:
     # past the slack angle), exactly zero tension over every stride.
     walking = rows[:, 0] >= 2.0
     strides = [s for s in walker.gait.strides if s.start >= 2.0 and s.end <= 6.0]
-    assert len(strides) >= 4  # both legs' strides of about 1.2 s
+    # Both legs' strides (the first after the start-up lasts about 1.5 s, the others 1.2 s).
+    assert len(strides) >= 3 and {s.side for s in strides} == {"r", "l"}
     assert np.all(rows[walking, 3:5] == 0.0)
 
 
