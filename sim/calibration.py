@@ -12,10 +12,11 @@ subject then walks with the calibrated gains (`gains_for`, called by `sim.walker
    (`sim.provenance.default_cache_dir`);
 3. else the shared gains.
 
-The key (`key`) is the physics digest (`sim.provenance.physics_digest`) and the search's own
-source, so that a calibration found for other physics or by another search is never used: the
-subject is then back on the shared gains until calibrated again. A landscape's key includes the
-gains its subject walks with (`sim.landscape.code_key`).
+The key (`key`) is the physics digest (`sim.provenance.physics_digest`) and the search's own code
+(`sim.provenance.code_text`: its comments and docstrings left out), so that a calibration found for
+other physics or by another search is never used: the subject is then back on the shared gains until
+calibrated again. A landscape's key includes the gains its subject walks with
+(`sim.landscape.code_key`).
 """
 
 import hashlib
@@ -30,7 +31,7 @@ from bilo import records
 from bilo.errors import ConfigError
 from bilo.validation import check_int
 from sim.person import TrackingGains
-from sim.provenance import default_cache_dir, physics_digest
+from sim.provenance import code_text, default_cache_dir, physics_digest
 
 SHIPPED = "calibrations"
 
@@ -77,10 +78,10 @@ class Calibration:
 
 
 def key() -> str:
-    """A digest of what a calibration depends on: the physics and the search's source."""
+    """A digest of what a calibration depends on: the physics and the search's code."""
     digest = hashlib.sha256()
     physics_digest(digest)
-    digest.update((resources.files("sim") / "calibrate.py").read_bytes())
+    digest.update(code_text((resources.files("sim") / "calibrate.py").read_text()).encode())
     return digest.hexdigest()[:16]
 
 

@@ -3,11 +3,17 @@
 Landscapes (`sim.landscape`) and calibrations (`sim.calibration`) are expensive, so they are
 shipped and cached under a key of everything that shapes them. `physics_digest` feeds that
 common part into a hash: the `sim` sources that shape a walk, the MJCF models and MuJoCo's
-version. Editing a source listed in `NOT_PHYSICS` leaves every key as it was.
+version. Editing a source listed in `NOT_PHYSICS` leaves every key as it was, and so does
+editing the comments and docstrings of any source: a source enters as its code
+(`code_text`), so that mending the text beside the physics does not cost the hours of walking
+that measuring everything again takes. Any other edit, of layout too (blank lines and
+trailing spaces aside), changes the keys.
 """
 
 import hashlib
+import io
 import os
+import tokenize
 from importlib import resources
 from pathlib import Path
 
@@ -34,12 +40,64 @@ NOT_PHYSICS = frozenset(
 )
 
 
+# Tokens that are not code: looking back for a statement's start or on for its end skips them.
+_LAYOUT = frozenset({tokenize.COMMENT, tokenize.NL})
+_STATEMENT_START = frozenset({tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT})
+
+
+def _is_plain_string(token: tokenize.TokenInfo) -> bool:
+    if token.type != tokenize.STRING:
+        return False
+    # An f-string evaluates what it holds (and tokenizes into parts from Python 3.12 on).
+    quote = min(token.string.find(q) for q in "'\"" if q in token.string)
+    return "f" not in token.string[:quote].lower()
+
+
+def code_text(source: str) -> str:
+    """`source` without its comments and docstrings, trailing spaces and blank lines.
+
+    A docstring here is any statement that is only a string literal (implicitly concatenated
+    literals included; an f-string is not one): Python evaluates such a statement to nothing, so
+    taking it out leaves the code's behaviour as it was. Comments and such strings are found by
+    the tokenizer, so a ``#`` or quotes inside a string literal stay. The rest is kept as written,
+    line by line.
+    """
+    tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
+    cuts: list[tuple[tuple[int, int], tuple[int, int]]] = []
+    previous: int | None = None
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        if token.type == tokenize.COMMENT:
+            cuts.append((token.start, token.end))
+        if token.type in _LAYOUT:
+            i += 1
+            continue
+        if previous in _STATEMENT_START | {None} and _is_plain_string(token):
+            j = i
+            while _is_plain_string(tokens[j]) or tokens[j].type in _LAYOUT:
+                j += 1
+            if tokens[j].type in (tokenize.NEWLINE, tokenize.ENDMARKER):
+                cuts.extend((t.start, t.end) for t in tokens[i:j] if t.type != tokenize.NL)
+                i = j
+                continue
+        previous = token.type
+        i += 1
+    lines = source.splitlines(keepends=True)
+    # Cut from the end so that earlier positions stay valid.
+    for (row, col), (end_row, end_col) in sorted(cuts, reverse=True):
+        lines[row - 1 : end_row] = [lines[row - 1][:col] + lines[end_row - 1][end_col:]]
+    kept = (line.rstrip() for line in "".join(lines).splitlines())
+    return "\n".join(line for line in kept if line) + "\n"
+
+
 def physics_digest(digest: "hashlib._Hash") -> None:
-    """Feed the physics sources, the models and MuJoCo's version into `digest`."""
+    """Feed the physics sources' code (`code_text`), the models and MuJoCo's version into
+    `digest`."""
     package = resources.files("sim")
     for entry in sorted(package.iterdir(), key=lambda e: e.name):
         if entry.name.endswith(".py") and entry.name not in NOT_PHYSICS:
-            digest.update(entry.name.encode() + b"\0" + entry.read_bytes())
+            digest.update(entry.name.encode() + b"\0" + code_text(entry.read_text()).encode())
     for entry in sorted(resources.files("sim.models").iterdir(), key=lambda e: e.name):
         if entry.name.endswith(".xml"):
             digest.update(entry.name.encode() + b"\0" + entry.read_bytes())

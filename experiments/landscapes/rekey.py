@@ -1,11 +1,12 @@
 """Re-key the shipped landscapes after a code change that leaves the default physics as it was.
 
-The cache key (`sim.landscape.code_key`) hashes every physics module, so any edit there, even one
-that the default walker never runs (a second person model, an optional argument) or one that only
-makes it faster, makes the shipped landscapes stale, and re-measuring all of them takes an hour
-on 2 cores. This script re-measures the onset landscape and the surface of the subjects given,
-compares every number bit for bit, and only if all agree writes the new key into every shipped
-file. It compares with one of two things:
+The cache key (`sim.landscape.code_key`) hashes the code of every physics module (comments and
+docstrings aside, `sim.provenance.code_text`), so any edit of it, even one that the default walker
+never runs (a second person model, an optional argument) or one that only makes it faster, makes the
+shipped landscapes stale, and re-measuring all of them takes an hour on 2 cores. This script
+re-measures the onset landscape and the surface of the subjects given, compares every number bit for
+bit, and only if all agree writes the new key into every shipped file. It compares with one of two
+things:
 
     python experiments/landscapes/rekey.py --subjects 0 7          # the shipped files
     python experiments/landscapes/rekey.py --against HEAD~1 --subjects 20
