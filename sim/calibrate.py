@@ -1,9 +1,10 @@
 r"""`bilo calibrate`: fit a few of the tracking person's gains to one subject's gait.
 
-The shared gains (`sim.person.TrackingGains`, from `experiments/gait_search/`) put every
-subject's gait inside the accepted ranges of `physiology.md`, but some only just: with them,
-subjects 0-15 toe off at 0.578-0.583 of the stride against a range that starts at 0.58, and
-subject 5 walks at 1.246 m/s against a range that ends at 1.25. A calibration searches the
+The shared gains (`sim.person.TrackingGains`, from `experiments/gait_search/`) put most
+subjects' gaits inside the accepted ranges of `physiology.md`, some only just and not all at the
+belt's speed (with the gains of 2026-12-21 subjects 6 and 7 walked at 1.151 m/s), and leave each
+subject's effort at whatever they happen to give it (4.34-4.54 W/kg net for subjects 0-15 then;
+`experiments/calibration/README.md`). A calibration searches the
 factors :math:`f_i` on the shared value of the gains in `CALIBRATED` (the stance knee's and
 ankle's stiffness, the trunk's lean, the push-off and the swing thigh's offset: the gains that
 move toe off and speed, measured one at a time) with CMA-ES (the `cma` package), for the
@@ -79,8 +80,8 @@ ACCEPTED = {
 # and an hour's (at most 0.0005 for subjects 0-7 on the shared gains). Speed's is the belt's
 # 1.2 m/s within 0.02: a person on a treadmill walks at the belt's speed, and the model's cost
 # per metre rises with speed over 1.15-1.25 m/s, so that with a band as wide as the accepted
-# range the least effort walks at its slow edge (subjects 0 and 2 at 1.157 m/s over an hour,
-# 1.185 and 1.166 before the effort was in the cost).
+# range the least effort walks at its slow edge (subject 0 at 1.157 m/s and subject 2 at 1.158
+# over an hour, 1.185 and 1.166 before the effort was in the cost).
 TARGETS = {
     "speed_mps": (1.18, 1.22, 0.01),
     "stride_time_s": (0.97, 1.23, 0.01),
