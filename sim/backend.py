@@ -203,7 +203,7 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
 
     The SNR is applied to a person's gross cost (standing plus
     `bilo.breath.PERSON_UNPOWERED_NET_W_PER_KG`), not to the walker's: the walker's net cost in
-    the unpowered device is not a person's (5.35-5.70 W/kg for subjects 0-7 against the seed's
+    the unpowered device is not a person's (5.27-5.63 W/kg for subjects 0-7 against the seed's
     4.1), and a cart's breath-to-breath noise does not grow with the metabolic rate
     (physiology.md).
     """

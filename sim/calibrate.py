@@ -53,7 +53,7 @@ from sim import calibration
 from sim.calibration import Calibration
 from sim.exo import ExoConfig
 from sim.gait import summarize
-from sim.person import TrackingGains
+from sim.person import BELT_SPEED_MPS, TrackingGains
 from sim.subjects import subject as make_subject
 from sim.walk import walk_until
 from sim.walker import Walker, WalkerConfig
@@ -78,12 +78,12 @@ ACCEPTED = {
 # figure: (low, high, s): the accepted range narrowed by a margin, and the miss that costs 1.
 # Toe off's margin (0.003) is several times the difference between a 2-minute window's figure
 # and an hour's (at most 0.0005 for subjects 0-7 on the shared gains). Speed's is the belt's
-# 1.2 m/s within 0.02: a person on a treadmill walks at the belt's speed, and the model's cost
+# speed within 0.02 m/s: a person on a treadmill walks at the belt's speed, and the model's cost
 # per metre rises with speed over 1.15-1.25 m/s, so that with a band as wide as the accepted
 # range the least effort walks at its slow edge (subject 0 at 1.157 m/s and subject 2 at 1.158
 # over an hour, 1.185 and 1.166 before the effort was in the cost).
 TARGETS = {
-    "speed_mps": (1.18, 1.22, 0.01),
+    "speed_mps": (BELT_SPEED_MPS - 0.02, BELT_SPEED_MPS + 0.02, 0.01),
     "stride_time_s": (0.97, 1.23, 0.01),
     "toe_off_fraction": (0.583, 0.677, 0.001),
     "peak_ankle_moment_nm_per_kg": (1.25, 1.75, 0.02),
@@ -93,7 +93,6 @@ ASSISTED_ONSETS = (0.10, 0.35)
 # Cost per W/kg of effort (taken to 1.2 m/s): 0.1 W/kg weighs as a 0.01 m/s miss of speed, and
 # 0.01 W/kg as much as moving one factor by 14% from the shared gains.
 EFFORT_WEIGHT = 10.0
-BELT_SPEED_MPS = 1.2
 FALL_COST = 100.0
 TICKS = 250
 

@@ -106,6 +106,8 @@ MIN_STANCE = 0.25
 # The push-off's extra feedforward from standstill (`startup_push`) fades to nothing over this
 # time; the searched gaits settle within it (module docstring).
 STARTUP_S = 10.0
+# The treadmill's belt speed in the seed's study (`physiology.md`): the speed a person keeps.
+BELT_SPEED_MPS = 1.2
 
 
 class Person(Protocol):
@@ -379,7 +381,7 @@ class TrackingPerson:
         stride_time_s: float,
         adapt_strides: float,
         gains: TrackingGains | None = None,
-        target_speed_mps: float = 1.2,
+        target_speed_mps: float = BELT_SPEED_MPS,
         reflex_unloading: float = 0.5,
     ) -> None:
         self.gains = gains or TrackingGains()

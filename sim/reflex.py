@@ -42,6 +42,7 @@ import numpy as np
 
 from bilo.validation import check_range
 from sim.forceplate import GaitEvent
+from sim.person import BELT_SPEED_MPS
 
 DEG = math.pi / 180.0
 GRAVITY = 9.81
@@ -341,7 +342,7 @@ class ReflexPerson:
         stride_time_s: float,
         tick_s: float,
         gains: ReflexGains | None = None,
-        target_speed_mps: float = 1.2,
+        target_speed_mps: float = BELT_SPEED_MPS,
     ) -> None:
         self.gains = gains or ReflexGains()
         self._gains = np.array([astuple(self.gains)], dtype=GAINS_DTYPE)
