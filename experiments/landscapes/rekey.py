@@ -24,7 +24,12 @@ current at REV, and each shipped calibration (`sim.calibration`) current at REV,
 present key; the files stale at REV already are named and left alone. The calibrated subjects
 are re-keyed with the rest, because a calibration's search walks the same physics, but cannot
 be the ones measured here (at REV they walk their calibration, here the shared gains until it
-is re-keyed).
+is re-keyed). The landscapes say nothing of the search itself: where the code of
+`sim/calibrate.py` (`sim.provenance.code_text`) differs from REV's, the calibrations are
+re-keyed only with ``--calibration N``, which searches subject N again with both codes (its
+shipped search settings, one worker each, several minutes) and needs the two identical:
+
+    python experiments/landscapes/rekey.py --against HEAD --subjects 20 --calibration 0
 
 In the first mode, subjects walking with gains of their own (`sim.calibration`) are left to
 ``ship.py --only``: their key holds their gains, and the subjects checked here must not be among
@@ -37,14 +42,18 @@ import os
 import subprocess
 import sys
 import tempfile
+from importlib import resources
 from pathlib import Path
+from typing import Any
 
 # ship.py, beside this script (on the path when it is run).
 from ship import PACKAGE_DIR, shipped_files
 
 from bilo import records
 from sim import calibration, landscape
+from sim.calibrate import CalibrationConfig, calibrate
 from sim.landscape import Config, LandscapeConfig, Measured, SurfaceConfig
+from sim.provenance import code_text
 from sim.subjects import subject
 
 REPO = PACKAGE_DIR.parents[1]
@@ -58,7 +67,7 @@ import sim
 from sim import calibration, landscape
 from sim.landscape import LandscapeConfig, SurfaceConfig
 from sim.subjects import subject
-persons, subjects, shipped, tree = json.loads(sys.argv[1])
+persons, subjects, shipped, tree, search = json.loads(sys.argv[1])
 for package in ("sim", "sim.models"):
     found = str(resources.files(package))
     if not found.startswith(tree):
@@ -75,6 +84,9 @@ for person in persons:
             out["measured"][landscape.file_name(number, config)] = measured.to_json()
         for number in shipped:
             out["keys"][landscape.file_name(number, config)] = landscape.code_key(config, number)
+if search is not None:
+    from sim.calibrate import CalibrationConfig, calibrate
+    out["calibration"] = calibrate(search[0], CalibrationConfig(**search[1])).to_json()
 json.dump(out, sys.stdout)
 """
 
@@ -92,6 +104,18 @@ def _measure(number: int, config: Config) -> Measured:
 def _fresh(number: int, config: Config) -> dict[str, object]:
     """A measurement as the shipped files hold it: a round trip through JSON, key left out."""
     return _without_key(json.loads(json.dumps(_measure(number, config).to_json())))
+
+
+def _search_settings(calibrations: Path, number: int) -> dict[str, Any]:
+    """Subject `number`'s shipped search settings, on one worker (a core for each code)."""
+    search = json.loads((calibrations / calibration.file_name(number)).read_text())["search"]
+    return {**search, "workers": 1}
+
+
+def _searched(number: int, settings: dict[str, Any]) -> dict[str, object]:
+    """A search as the shipped files hold it: a round trip through JSON, key left out."""
+    found = calibrate(number, CalibrationConfig(**settings))
+    return _without_key(json.loads(json.dumps(found.to_json())))
 
 
 def _configs(persons: list[str]) -> list[Config]:
@@ -133,7 +157,9 @@ def against_shipped(persons: list[str], subjects: list[int]) -> int:
     return 0
 
 
-def against_revision(revision: str, persons: list[str], subjects: list[int]) -> int:
+def against_revision(
+    revision: str, persons: list[str], subjects: list[int], searched: int | None
+) -> int:
     configs = _configs(persons)
     calibrations = PACKAGE_DIR.parent / calibration.SHIPPED
     calibrated = [n for n in subjects if (calibrations / calibration.file_name(n)).is_file()]
@@ -142,6 +168,12 @@ def against_revision(revision: str, persons: list[str], subjects: list[int]) -> 
             f"subjects {calibrated} have calibrations of their own: measure others", file=sys.stderr
         )
         return 2
+    settings: dict[str, Any] = {}
+    if searched is not None:
+        if not (calibrations / calibration.file_name(searched)).is_file():
+            print(f"subject {searched} has no shipped calibration to search again", file=sys.stderr)
+            return 2
+        settings = _search_settings(calibrations, searched)
     shipped = sorted(
         {json.loads(path.read_text())["subject"] for c in configs for path in shipped_files(c)}
     )
@@ -153,10 +185,21 @@ def against_revision(revision: str, persons: list[str], subjects: list[int]) -> 
             capture_output=True,
         )
         try:
+            search_changed = code_text((tree / "sim" / "calibrate.py").read_text()) != code_text(
+                (resources.files("sim") / "calibrate.py").read_text()
+            )
+            if search_changed and searched is None and "tracking" in persons:
+                print(
+                    f"the code of sim/calibrate.py differs from {revision}'s: re-keying the "
+                    "calibrations needs --calibration N (searches subject N with both codes)",
+                    file=sys.stderr,
+                )
+                return 2
             # The installed package maps sim.models to models/ (pyproject.toml); the worktree's
             # own, on PYTHONPATH, finds it through this link.
             (tree / "sim" / "models").symlink_to(tree / "models")
-            request = json.dumps([persons, subjects, shipped, str(tree)])
+            search = None if searched is None else [searched, settings]
+            request = json.dumps([persons, subjects, shipped, str(tree), search])
             old = subprocess.Popen(
                 [sys.executable, "-c", AT_REVISION, request],
                 cwd=tree,
@@ -166,6 +209,7 @@ def against_revision(revision: str, persons: list[str], subjects: list[int]) -> 
             )
             # Measured here meanwhile: the two processes take a core each.
             fresh = {landscape.file_name(n, c): _fresh(n, c) for c in configs for n in subjects}
+            found = None if searched is None else _searched(searched, settings)
             out, _ = old.communicate()
         finally:
             subprocess.run(
@@ -182,6 +226,14 @@ def against_revision(revision: str, persons: list[str], subjects: list[int]) -> 
             )
             return 1
         print(f"{name}: identical to the measurement at {revision}")
+    if searched is not None:
+        name = calibration.file_name(searched)
+        if found != _without_key(before["calibration"]):
+            print(
+                f"{name}: the search at {revision} finds it otherwise; ship again", file=sys.stderr
+            )
+            return 1
+        print(f"{name}: searched again, identical to the search at {revision}")
     left: list[str] = []
     if "tracking" in persons:
         done = 0
@@ -223,9 +275,18 @@ def main() -> int:
         metavar="REV",
         help="compare with the code of this git revision on this machine, not the shipped files",
     )
+    parser.add_argument(
+        "--calibration",
+        type=int,
+        metavar="N",
+        help="with --against: search calibrated subject N again with both codes (needed where "
+        "sim/calibrate.py's code changed)",
+    )
     args = parser.parse_args()
+    if args.calibration is not None and args.against is None:
+        parser.error("--calibration needs --against")
     if args.against is not None:
-        return against_revision(args.against, args.persons, args.subjects)
+        return against_revision(args.against, args.persons, args.subjects, args.calibration)
     return against_shipped(args.persons, args.subjects)
 
 
