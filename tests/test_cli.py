@@ -11,6 +11,7 @@ import pytest
 from bilo import records
 from bilo.backends import analytic
 from bilo.cli import main
+from bilo.commands.sscm import summarize as sscm_summary
 from bilo.commands.study import summarize as study_summary
 from bilo.errors import RunError
 from bilo.study import StudySpec, run_study
@@ -258,6 +259,18 @@ def test_sscm_command(tmp_path, capsys):
     assert min(exact["x_grid"]) == pytest.approx(min(exact["x_bar"] + exact["x_grid"]))
     assert 0.10 < exact["depth_fraction"] < 0.30
     assert abs(r["p_optimum"] - exact["p_optimum"]) < 0.15
+
+
+def test_the_exact_summary_tells_the_true_optimum_from_the_cubics(capsys) -> None:
+    # With --exact `p_optimum` is the true optimum and the cubic's is `p_optimum_sscm`: a
+    # landscape whose least cost the seven settings miss has the two apart (subject 0 of the sim).
+    exact = _json(capsys, ["sscm", "--backend", "analytic", "--subject", "2", "--exact", "--json"])
+    exact.update(p_optimum=0.428, p_optimum_sscm=0.13)
+    text = sscm_summary(exact)
+    assert "true optimum p = 0.428; cubic through these costs: optimum 0.130, depth" in text
+    day = {**exact, "tau_s": 40.0, "tau_se_s": 5.0, "p_optimum": 0.3, "p_optimum_true": 0.428}
+    assert "cubic optimum p = 0.300; depth" in sscm_summary(day)
+    assert "true optimum 0.428" in sscm_summary(day)
 
 
 def _study(capsys, out, *extra):

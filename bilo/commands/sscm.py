@@ -104,8 +104,16 @@ def summarize(r: Result) -> str:
         f"  standing {r['standing_w_per_kg']:.2f} W/kg gross; "
         f"unpowered {r['unpowered_w_per_kg']:.2f} W/kg net",
         f"  net cost by onset (W/kg): {pairs}",
-        f"  cubic optimum p = {format_p(r['p_optimum'])}; depth {100 * r['depth_fraction']:.1f}%",
     ]
+    depth = f"depth {100 * r['depth_fraction']:.1f}%"
+    if r["tau_s"] is None:
+        # Exact: `p_optimum` is the subject's true optimum, the cubic's is `p_optimum_sscm`.
+        lines.append(
+            f"  true optimum p = {format_p(r['p_optimum'])}; cubic through these costs: "
+            f"optimum {format_p(r['p_optimum_sscm'])}, {depth}"
+        )
+    else:
+        lines.append(f"  cubic optimum p = {format_p(r['p_optimum'])}; {depth}")
     if r["tau_s"] is not None:
         true_tau = r.get("tau_true_s")
         known = f" (true {true_tau:.1f} s)" if true_tau else ""
