@@ -83,6 +83,14 @@ END = Parameter(
 CATALOGUE: dict[str, Parameter] = {p.name: p for p in (ONSET, END)}
 
 
+def never_opens(setting: Mapping[str, float]) -> bool:
+    """Whether `setting`'s end comes at or before its onset, so that the valve never opens
+    (module docstring). A setting without both is not judged here: False."""
+    if ONSET.name in setting and END.name in setting:
+        return setting[END.name] <= setting[ONSET.name]
+    return False
+
+
 def grid_points(axes: Sequence[ArrayLike]) -> FloatArray:
     """Every combination of the axes' values, one per row, the first axis varying slowest."""
     mesh = np.meshgrid(*(np.asarray(a, dtype=float) for a in axes), indexing="ij")

@@ -11,6 +11,7 @@ import pytest
 from bilo import records
 from bilo.backends import analytic
 from bilo.cli import main
+from bilo.commands.run import summarize as run_summary
 from bilo.commands.sscm import summarize as sscm_summary
 from bilo.commands.study import summarize as study_summary
 from bilo.errors import RunError
@@ -110,6 +111,11 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
     r = _json(capsys, [*argv, "--json", "--quiet", "--out", str(tmp_path / "j")])
     assert set(r) >= RUN_KEYS | {"setting_start", "setting_final", "setting_optimum"}
     assert list(r["setting_final"]) == ["onset", "end"] and r["parameters"] == ["onset", "end"]
+    never = "the valve never opens"
+    assert (never in out) == (r["setting_final"]["end"] <= r["setting_final"]["onset"])
+    idle = {**r, "setting_final": {"onset": 0.497, "end": 0.41}}
+    assert never in run_summary(idle)
+    assert never not in run_summary({**r, "setting_final": {"onset": 0.41, "end": 0.497}})
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ from bilo import plugins, records
 from bilo.backend import BackendRequest, GroundTruth, Mode, net_from_json
 from bilo.backends.analytic import AnalyticSubject, create
 from bilo.errors import ConfigError
-from bilo.parameters import CATALOGUE, check_setting, parameter_set
+from bilo.parameters import CATALOGUE, check_setting, never_opens, parameter_set
 from bilo.plots import plot_run
 from bilo.session import RunSpec, run, start_setting
 from bilo.study import StudySpec, run_study
@@ -117,3 +117,11 @@ def test_a_two_parameter_study_reports_the_distance_to_the_optimum(tmp_path):
         assert study["results"][name]["setting_error_mean"] == pytest.approx(np.mean(errors))
         # The SSCM day gives the tau; its onset-only optimum is no truth for two parameters.
         assert all("tau_sscm_s" in r and "p_error_sscm" not in r for r in runs)
+
+
+def test_the_valve_never_opens_where_the_end_comes_at_or_before_the_onset() -> None:
+    assert not never_opens({"onset": 0.4, "end": 0.41})
+    assert never_opens({"onset": 0.4, "end": 0.4})
+    assert never_opens({"onset": 0.5, "end": 0.3})
+    # One parameter alone says nothing of the other's default.
+    assert not never_opens({"onset": 0.58}) and not never_opens({"end": 0.3})

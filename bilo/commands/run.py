@@ -18,6 +18,7 @@ from bilo.commands.common import (
     parse_options,
     rerun_rates,
 )
+from bilo.parameters import never_opens
 from bilo.progress import Progress
 from bilo.session import RerunTarget, RunSpec, resume, run
 
@@ -135,6 +136,10 @@ def summarize(r: Result) -> str:
             f"{format_setting(r['setting_final'])} after {r['steps']} steps "
             f"({r['breaths']} breaths)"
         )
+        if r["setting_final"] is not None and never_opens(r["setting_final"]):
+            lines.append(
+                "  its end at or before its onset: the valve never opens (the idle device's cost)"
+            )
         if r["setting_optimum"] is not None:
             lines += [
                 f"  true optimum {format_setting(r['setting_optimum'])}: distance "
