@@ -228,7 +228,8 @@ def _summarize_calibrate(result: Result) -> str:
 
 CALIBRATE = Command(
     name="calibrate",
-    help="fit a simulated subject's gait gains to the accepted ranges (tracking person)",
+    help="fit a simulated subject's gait gains: its least effortful gait inside the accepted "
+    "ranges (tracking person)",
     add_arguments=_add_calibrate_arguments,
     execute=_execute_calibrate,
     summarize=_summarize_calibrate,

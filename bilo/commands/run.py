@@ -179,7 +179,7 @@ def _no_step(r: Result) -> str:
 
 RUN = Command(
     name="run",
-    help="one online optimization of the actuation onset",
+    help="one online optimization of the device's setting (the actuation onset unless --param)",
     add_arguments=_arguments,
     execute=_execute,
     summarize=summarize,
