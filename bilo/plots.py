@@ -1,11 +1,11 @@
 """Figures of a run, an SSCM day or a study, drawn from their folders alone (PNG, matplotlib).
 
-After the seed's figures: Fig. 5 (SSCM condition means, their cubic and the unpowered line),
-Fig. 6 (raw breaths, the instantaneous cost and the model's estimate over the protocol) and
-Fig. 7 (the optimizer's gradient fits laid on the ground truth, with w_1, start and end); and
-for a study the error in p over time of each optimizer, across subjects. A run over two
-parameters has, instead of Fig. 7, its path of settings on the ground truth's contours
-(``path.png``), and a study over several its distance to the optimum.
+After the seed's figures: Fig. 5 (SSCM condition means, their cubic and the unpowered line), Fig. 6
+(raw breaths, the instantaneous cost and the model's estimate over the protocol) and Fig. 7 (the
+optimizer's gradient fits laid on the ground truth, with w_1, start and final setting); and for a
+study the error in p over time of each optimizer, across subjects. A run over two parameters has,
+instead of Fig. 7, its path of settings on the ground truth's contours (``path.png``), and a study
+over several its distance to the optimum.
 """
 
 import json
@@ -153,7 +153,7 @@ def _plot_path(
     ax.plot(p_i[:, 0], p_i[:, 1], ".", ms=3, color="w", alpha=0.5, label="applied settings")
     ax.plot(p_k[:, 0], p_k[:, 1], "-", lw=2, color="tab:red", label="recommendation $p_k$")
     ax.plot(*p_k[0], "o", ms=10, color="tab:red", label="start")
-    ax.plot(*p_k[-1], "*", ms=16, color="tab:red", label="end")
+    ax.plot(*p_k[-1], "*", ms=16, color="tab:red", label="final")
     optimum = summary.get("setting_optimum")
     if optimum is not None:
         ax.plot(optimum[names[0]], optimum[names[1]], "X", ms=12, color="k", label="true optimum")
@@ -201,7 +201,7 @@ def _plot_fits(
         )
     start_p, end_p = summary.get("p_start"), summary.get("p_final")
     if truth is not None and start_p is not None and end_p is not None:
-        for p, marker, label in ((start_p, "o", "start"), (end_p, "*", "end")):
+        for p, marker, label in ((start_p, "o", "start"), (end_p, "*", "final")):
             ax.plot(
                 p,
                 np.interp(p, truth["p"], truth["net_w_per_kg"]),
