@@ -113,14 +113,13 @@ def summarize(r: Result) -> str:
             f"optimum {format_p(r['p_optimum_sscm'])}, {depth}"
         )
     else:
-        lines.append(f"  cubic optimum p = {format_p(r['p_optimum'])}; {depth}")
-    if r["tau_s"] is not None:
         true_tau = r.get("tau_true_s")
         known = f" (true {true_tau:.1f} s)" if true_tau else ""
-        lines.append(
+        lines += [
+            f"  cubic optimum p = {format_p(r['p_optimum'])}; {depth}",
             f"  fitted tau {r['tau_s']:.1f} +- {cell(r['tau_se_s'], '.1f')} s{known}; "
-            f"true optimum {format_p(r.get('p_optimum_true'))}"
-        )
+            f"true optimum {format_p(r.get('p_optimum_true'))}",
+        ]
     if r.get("out_dir"):
         lines.append(f"  records in {r['out_dir']}")
     return "\n".join(lines)
