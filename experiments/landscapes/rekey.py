@@ -101,9 +101,13 @@ def _measure(number: int, config: Config) -> Measured:
     return landscape.compute(subject(number), config)
 
 
+def _as_shipped(data: dict[str, Any]) -> dict[str, object]:
+    """A result as the shipped files hold it: a round trip through JSON, key left out."""
+    return _without_key(json.loads(json.dumps(data)))
+
+
 def _fresh(number: int, config: Config) -> dict[str, object]:
-    """A measurement as the shipped files hold it: a round trip through JSON, key left out."""
-    return _without_key(json.loads(json.dumps(_measure(number, config).to_json())))
+    return _as_shipped(_measure(number, config).to_json())
 
 
 def _search_settings(calibrations: Path, number: int) -> dict[str, Any]:
@@ -113,9 +117,7 @@ def _search_settings(calibrations: Path, number: int) -> dict[str, Any]:
 
 
 def _searched(number: int, settings: dict[str, Any]) -> dict[str, object]:
-    """A search as the shipped files hold it: a round trip through JSON, key left out."""
-    found = calibrate(number, CalibrationConfig(**settings))
-    return _without_key(json.loads(json.dumps(found.to_json())))
+    return _as_shipped(calibrate(number, CalibrationConfig(**settings)).to_json())
 
 
 def _configs(persons: list[str]) -> list[Config]:
