@@ -10,6 +10,7 @@ that measuring everything again takes. Any other edit, of layout too (blank line
 trailing spaces aside), changes the keys.
 """
 
+import functools
 import hashlib
 import io
 import os
@@ -53,6 +54,9 @@ def _is_plain_string(token: tokenize.TokenInfo) -> bool:
     return "f" not in token.string[:quote].lower()
 
 
+# Keyed by the source's text, so an edited source is read anew; a walker asks for the keys each
+# time it is built (its calibration), and tokenizing every physics source takes about 0.13 s.
+@functools.lru_cache(maxsize=64)
 def code_text(source: str) -> str:
     """`source` without its comments and docstrings, trailing spaces and blank lines.
 
