@@ -94,6 +94,8 @@ class LandscapeConfig:
             wears the device fitted to that person's gait (`WalkerConfig.fitted_exo`).
         activation_s: the tracking person's plantarflexor activation lag
             (`WalkerConfig.activation_s`; 0, the shipped landscapes').
+        belt_gain: how hard the tracking person keeps its place on the belt
+            (`WalkerConfig.belt_gain`; 0, the shipped landscapes').
     """
 
     grid_step: float = 0.025
@@ -103,6 +105,7 @@ class LandscapeConfig:
     chunks: int = 4
     person: PersonKind = "tracking"
     activation_s: float = 0.0
+    belt_gain: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("grid_step", self.grid_step, 0.005, 0.225)
@@ -110,13 +113,15 @@ class LandscapeConfig:
         check_range("settle_s", self.settle_s, 0.0, 600.0)
         check_range("measure_s", self.measure_s, 10.0, 3600.0)
         check_int("chunks", self.chunks, 2, 100)
-        # Validates the person's name and its activation lag.
+        # Validates the person's name, its activation lag and its belt gain.
         _ = self.walker_config
 
     @property
     def walker_config(self) -> WalkerConfig:
         """How each walk is run."""
-        return WalkerConfig(person=self.person, activation_s=self.activation_s)
+        return WalkerConfig(
+            person=self.person, activation_s=self.activation_s, belt_gain=self.belt_gain
+        )
 
     @property
     def exo(self) -> ExoConfig:

@@ -13,7 +13,12 @@ PD law plus feedforward:
   wrong sign: it ran to its lower bound in 10-13 s for a walker slower than 1.2 m/s (the same
   half push), but drove a faster one ever faster (1.43 m/s by 60 s), a positive feedback.
   The speed term holds the speed near, not at, 1.2 m/s (2026-12-15,
-  `experiments/gait_search/README.md`);
+  `experiments/gait_search/README.md`). A person on a treadmill must keep the belt's pace or
+  walk off it: with `belt_gain` c_b > 0 the factor also has c_b * d (d: how far the person has
+  fallen behind its place on the belt, the integral of v_target - v from the end of the
+  start-up, the place it then took), which holds the mean speed at the belt's. Off (0) in
+  the shipped person, whose pace moves with the device's onset by 2-6%
+  (`experiments/landscapes/README.md`);
 * stance knee: a PD on the normative knee angle, compliant enough (stiffness 3.6 M g L per rad)
   to flex under load at heel strike;
 * stance hip: holds the trunk upright (SIMBICON, Yin, Loken and van de Panne 2007), and cancels
@@ -118,6 +123,12 @@ BELT_SPEED_MPS = 1.2
 # The longest plantarflexor activation lag accepted (`TrackingPerson`'s `activation_s`), s: a
 # few times a muscle's deactivation time constant.
 MAX_ACTIVATION_S = 0.2
+# The largest place-keeping gain accepted (`TrackingPerson`'s `belt_gain`), of the push-off per
+# metre behind: at 5 a person 0.1 m behind pushes half as hard again.
+MAX_BELT_GAIN = 5.0
+# The place-keeping term's bound, of the push-off: a person knocked far back or forward (a
+# stumble, a fall's start) pushes at most this much harder or softer, instead of winding up.
+BELT_PUSH_LIMIT = 0.5
 
 
 class Person(Protocol):
@@ -409,9 +420,11 @@ class TrackingPerson:
         target_speed_mps: float = BELT_SPEED_MPS,
         reflex_unloading: float = 0.5,
         activation_s: float = 0.0,
+        belt_gain: float = 0.0,
     ) -> None:
         self.gains = gains or TrackingGains()
         check_range("activation_s", activation_s, 0.0, MAX_ACTIVATION_S)
+        self.belt_gain = check_range("belt_gain", belt_gain, 0.0, MAX_BELT_GAIN)
         # The fraction of the way a first-order lag of time constant activation_s moves in a tick.
         self._follow = 1.0 if activation_s == 0.0 else -math.expm1(-tick_s / activation_s)
         self._drive = np.zeros(len(SIDES))
@@ -497,6 +510,7 @@ class TrackingPerson:
         # which lengthens the next stride) that ended in falls after tens of seconds.
         self.stride_time = self.nominal_stride
         self._speed = self.target_speed
+        self._behind = 0.0
         self._start = time
 
     def attach(self, ctrl: np.ndarray, biasprm: np.ndarray) -> None:
@@ -529,13 +543,23 @@ class TrackingPerson:
     def push_scale(self, time: float) -> float:
         """The push-off feedforward's factor on the normative moment at `time`:
 
-            push_off * (1 + speed_push_gain * (v_target - v) + startup_push * max(1 - t / T, 0))
+            push_off * (1 + speed_push_gain * (v_target - v) + startup_push * max(1 - t / T, 0)
+                        + clip(belt_gain * d, -L, L))
 
-        with v the stride-averaged speed, t the time since `reset` and T = `STARTUP_S`.
+        with v the stride-averaged speed, t the time since `reset`, T = `STARTUP_S`, d the
+        distance behind the person's place on the belt (`behind_m`) and L = `BELT_PUSH_LIMIT`.
         """
         g = self.gains
         startup = g.startup_push * max(1.0 - (time - self._start) / STARTUP_S, 0.0)
-        return g.push_off * (1.0 + g.speed_push_gain * (self.target_speed - self._speed) + startup)
+        belt = min(max(self.belt_gain * self._behind, -BELT_PUSH_LIMIT), BELT_PUSH_LIMIT)
+        speed = g.speed_push_gain * (self.target_speed - self._speed)
+        return g.push_off * (1.0 + speed + startup + belt)
+
+    @property
+    def behind_m(self) -> float:
+        """How far the person has fallen behind its place on the belt, m (ahead: negative):
+        the integral of the target less the stride-averaged speed since the start-up ended."""
+        return self._behind
 
     def _heel_strike(self, side: str, time: float) -> None:
         self.last_hs[side] = time
@@ -595,6 +619,9 @@ class TrackingPerson:
         dt = time - self._last_time
         self._last_time = time
         self._speed += (float(qvel_now[0]) - self._speed) * min(1.0, dt / self.stride_time)
+        # The place on the belt is taken once the start-up's push has faded.
+        if time - self._start > STARTUP_S:
+            self._behind += (self.target_speed - self._speed) * dt
         _track(
             time,
             stance["r"],

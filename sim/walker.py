@@ -29,6 +29,7 @@ from sim.meter import JointMeter
 from sim.person import (
     DEG,
     MAX_ACTIVATION_S,
+    MAX_BELT_GAIN,
     PHASE_BINS,
     Person,
     TrackingGains,
@@ -76,12 +77,16 @@ class WalkerConfig:
         fall_height: the hip falling below this fraction of the leg length is a fall.
         activation_s: the tracking person's plantarflexor activation lag, s
             (`sim.person.TrackingPerson`; 0: none, the shipped walker's).
+        belt_gain: how hard the tracking person keeps its place on the treadmill's belt, of
+            the push-off per metre behind (`sim.person.TrackingPerson`; 0: it keeps its own
+            pace, the shipped walker's).
     """
 
     person: PersonKind = "tracking"
     substeps: int | None = None
     fall_height: float = 0.7
     activation_s: float = 0.0
+    belt_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if self.person not in DEFAULT_SUBSTEPS:
@@ -96,6 +101,12 @@ class WalkerConfig:
             raise ConfigError(
                 "activation_s is the tracking person's; the reflex person's muscles have "
                 f"activation dynamics of their own (got person {self.person!r})"
+            )
+        check_range("belt_gain", self.belt_gain, 0.0, MAX_BELT_GAIN)
+        if self.belt_gain and self.person != "tracking":
+            raise ConfigError(
+                "belt_gain is the tracking person's; the reflex person walks at the pace its "
+                f"reflexes give (got person {self.person!r})"
             )
 
     @property
@@ -163,6 +174,7 @@ class Walker:
                 self.tick_s,
                 gains if gains is not None else calibration.gains_for(subject.number),
                 activation_s=self.config.activation_s,
+                belt_gain=self.config.belt_gain,
             )
         # The device's controller sees the same force-plate events as the gait recorder.
         self.device = (

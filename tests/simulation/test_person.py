@@ -9,6 +9,7 @@ from sim.forceplate import GaitEvent
 from sim.landscape import LandscapeConfig
 from sim.person import (
     ANKLE,
+    BELT_PUSH_LIMIT,
     CONTRA_HEEL_STRIKE,
     DEG,
     FOOT,
@@ -27,7 +28,9 @@ from sim.person import (
 from sim.walker import WalkerConfig
 
 
-def _person(gains: TrackingGains | None = None, activation_s: float = 0.0) -> TrackingPerson:
+def _person(
+    gains: TrackingGains | None = None, activation_s: float = 0.0, belt_gain: float = 0.0
+) -> TrackingPerson:
     return TrackingPerson(
         mass_kg=72.0,
         thigh_m=0.44,
@@ -37,6 +40,7 @@ def _person(gains: TrackingGains | None = None, activation_s: float = 0.0) -> Tr
         adapt_strides=20.0,
         gains=gains,
         activation_s=activation_s,
+        belt_gain=belt_gain,
         tick_s=0.008,
     )
 
@@ -227,3 +231,47 @@ def test_an_activation_lag_out_of_range_or_on_the_reflex_person_is_refused() -> 
     with pytest.raises(ConfigError, match="activation_s is the tracking person's"):
         WalkerConfig(person="reflex", activation_s=0.02)
     assert LandscapeConfig(activation_s=0.02).walker_config.activation_s == 0.02
+
+
+def test_keeping_a_place_on_the_belt_pushes_harder_the_further_behind() -> None:
+    person = _person(TrackingGains(push_off=0.6, speed_push_gain=0.5, startup_push=1.0), 0.0, 2.0)
+    person.reset(0.0)
+    at = 100.0
+    person._speed = person.target_speed
+    # 0.1 m behind at 2 per metre: a fifth of the push-off more; ahead, less.
+    person._behind = 0.1
+    assert person.push_scale(at) == pytest.approx(0.6 * 1.2)
+    person._behind = -0.1
+    assert person.push_scale(at) == pytest.approx(0.6 * 0.8)
+    # Knocked far back or forward, bounded, instead of winding up.
+    person._behind = 10.0
+    assert person.push_scale(at) == pytest.approx(0.6 * (1 + BELT_PUSH_LIMIT))
+    person._behind = -10.0
+    assert person.push_scale(at) == pytest.approx(0.6 * (1 - BELT_PUSH_LIMIT))
+
+
+def test_the_distance_behind_the_belt_is_counted_from_the_end_of_the_start_up() -> None:
+    person = _person(belt_gain=1.0)
+    person.attach(np.zeros(6), np.zeros((6, 10)))
+    person.reset(0.0)
+    qvel = np.zeros(9)
+    # Walking steadily 0.1 m/s slower than the belt: nothing is counted in the start-up, then
+    # 0.1 m per second (the stride-averaged speed has long caught up: its time constant is a
+    # stride, 1.1 s).
+    qvel[0] = person.target_speed - 0.1
+    ticks = round((STARTUP_S + 5.0) / 0.008)
+    for k in range(1, ticks + 1):
+        person.control(k * 0.008, np.zeros(9), qvel, (400.0, 400.0), [], (0.0, 0.0))
+        if k * 0.008 < STARTUP_S - 1e-9:
+            assert person.behind_m == 0.0
+    assert person.behind_m == pytest.approx(0.5, rel=2e-3)
+
+
+def test_a_belt_gain_out_of_range_or_on_the_reflex_person_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"belt_gain must be in \[0, 5\]"):
+        WalkerConfig(belt_gain=-1.0)
+    with pytest.raises(ConfigError, match=r"belt_gain must be in \[0, 5\]"):
+        _person(belt_gain=6.0)
+    with pytest.raises(ConfigError, match="belt_gain is the tracking person's"):
+        WalkerConfig(person="reflex", belt_gain=1.0)
+    assert LandscapeConfig(belt_gain=1.0).walker_config.belt_gain == 1.0

@@ -11,7 +11,7 @@ from bilo.errors import ConfigError
 from sim.eventcheck import check_events
 from sim.subjects import subject
 from sim.walk import BARE_BURST_TICKS, BareClock, WalkConfig, push, walk
-from sim.walker import Walker
+from sim.walker import Walker, WalkerConfig
 
 pytestmark = pytest.mark.slow
 
@@ -131,6 +131,25 @@ def test_walking_speed_does_not_drift() -> None:
     speeds = np.diff(x) / 60.0
     assert np.all((speeds >= 1.15) & (speeds <= 1.25))
     assert np.ptp(speeds) < 0.01
+
+
+def test_a_person_keeping_its_place_on_the_belt_walks_at_the_belts_speed() -> None:
+    # Subject 0 keeps a pace of its own 1% or more below the belt's 1.2 m/s; keeping its place
+    # on the belt (`belt_gain`), it walks at the belt's speed once the place is taken, with
+    # its lag behind that place steady, not growing.
+    speeds = {}
+    for gain in (0.0, 1.0):
+        walker = Walker(subject(0), WalkerConfig(belt_gain=gain))
+        x = []
+        for t in (40.0, 60.0, 80.0):
+            while walker.time < t - 1e-9:
+                walker.step(250)
+            x.append(float(walker.data.qpos[0]))
+        assert not walker.fell
+        speeds[gain] = np.diff(x) / 20.0
+    assert np.all(speeds[0.0] < 1.19)
+    assert np.all(np.abs(speeds[1.0] - 1.2) < 0.003)
+    assert abs(walker.person.behind_m) < 0.3
 
 
 def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
