@@ -24,7 +24,10 @@ and the end (the two-parameter `sim.landscape.Surface`).
 The backend option ``person`` picks who walks (`sim.walker.WalkerConfig.person`): ``tracking``
 (the default) or ``reflex``, the muscle-and-reflex person whose response to the device emerges
 from its physics; each person has its own landscapes, measured with the device fitted to its
-gait. The `surrogate` backend takes the same option.
+gait. The option ``belt_gain`` makes the tracking person keep its place on the treadmill's belt
+(`sim.walker.WalkerConfig.belt_gain`; default 0, its own pace, which moves with the onset by
+2-6%): its landscapes are then computed on first use and cached, and the same person walks in
+the loop. The `surrogate` backend takes the same options.
 """
 
 import logging
@@ -51,8 +54,10 @@ from bilo.breath import (
 )
 from bilo.errors import ConfigError, RunError
 from bilo.parameters import check_setting, require_parameters
+from bilo.validation import check_range
 from sim import landscape
 from sim.landscape import Landscape, LandscapeConfig
+from sim.person import MAX_BELT_GAIN
 from sim.provenance import default_cache_dir
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
@@ -62,6 +67,8 @@ from sim.walker import Walker
 
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
+# The options of the sim and surrogate backends beside the breath model's (`walks_of`).
+OWN_OPTIONS = ("person", "belt_gain")
 TICKS_PER_CHUNK = 250
 
 
@@ -211,9 +218,15 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
 
 
 def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
-    """How the subject's landscape is walked: by the person the backend option ``person`` names
-    (default tracking; `WalkerConfig` refuses another name)."""
-    return LandscapeConfig(person=options.get("person", LandscapeConfig.person))
+    """How the subject's landscape is walked and who walks in the loop: the person the backend
+    option ``person`` names (default tracking; `WalkerConfig` refuses another name), keeping
+    its place on the belt as hard as ``belt_gain`` says (default 0: its own pace;
+    `WalkerConfig.belt_gain`)."""
+    # As a float, so that belt_gain=1 and belt_gain=1.0 name one cached landscape.
+    belt = check_range(
+        "belt_gain", options.get("belt_gain", LandscapeConfig.belt_gain), 0.0, MAX_BELT_GAIN
+    )
+    return LandscapeConfig(person=options.get("person", LandscapeConfig.person), belt_gain=belt)
 
 
 def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:
@@ -249,9 +262,9 @@ def truth_of(
 
 
 def create(request: BackendRequest) -> SimBackend:
-    """Entry point of group ``bilo.backends``; options are ``person`` (`walks_of`) and the
+    """Entry point of group ``bilo.backends``; options are `OWN_OPTIONS` (`walks_of`) and the
     fields of `BreathSettings`."""
-    options, own = split_options(request.options, ("person",), "sim")
+    options, own = split_options(request.options, OWN_OPTIONS, "sim")
     walks = walks_of(own)
     subject = draw_subject(request.subject)
     terrain = landscape_of(subject, walks)

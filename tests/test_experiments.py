@@ -191,10 +191,28 @@ def test_force_cost(tmp_path: Path) -> None:
     assert moment == sorted(moment) and moment[0] < 0.7 * moment[-1]
     assert walks[0.58]["plantarflexor_nm_per_kg"] == walks[None]["plantarflexor_nm_per_kg"]
     assert 0.3 < moment[-1] < 1.5
-    # The walker keeps about the belt's speed, each walk its own.
+    # The walker keeps about the belt's speed, each walk its own: the shipped person keeps a
+    # pace of its own, unpowered below the belt's, and ends metres behind its place on it.
     assert all(1.1 < walks[p]["speed_mps"] < 1.3 for p in walks)
+    assert all(walks[p]["belt_gain"] == 0.0 for p in walks)
+    assert walks[None]["speed_mps"] < 1.19 and walks[None]["behind_m"] > 3.0
+    assert "belt gain 0\n" in out
     assert "| subject | unpowered | 0.13 | 0.23 | 0.33 | 0.43 | 0.58 |" in out
     assert _run("landscapes/force_cost.py", *args, "--table", str(rows)) == out
+
+
+def test_force_cost_with_the_person_keeping_its_place_on_the_belt(tmp_path: Path) -> None:
+    rows = tmp_path / "belt.jsonl"
+    onsets = ["0.13", "0.23", "0.33", "0.43", "0.58"]
+    args = ["--subjects", "0", "--onsets", *onsets, "--belt-gain", "1", "--workers", "2"]
+    out = _run("landscapes/force_cost.py", *args, "--out", str(rows))
+    assert "belt gain 1\n" in out
+    walks = {r["p"]: r for r in map(json.loads, rows.read_text().splitlines())}
+    # Subject 0 walks 1.15-1.19 m/s on its own (above); keeping its place, at the belt's speed
+    # in every condition, a few tenths of a metre behind its place.
+    assert all(abs(walks[p]["speed_mps"] - 1.2) < 0.003 for p in walks)
+    assert all(0.0 < walks[p]["behind_m"] < 0.5 for p in walks)
+    assert "belt_gain must be in [0, 5]" in _refused("landscapes/force_cost.py", "--belt-gain", "9")
 
 
 def _refused(script: str, *args: str) -> str:

@@ -23,6 +23,13 @@ ones'): its depth, where its minimum lies and how many local minima it has insid
 then each walk's mean speed:
 
     python experiments/landscapes/force_cost.py --out experiments/landscapes/force_cost.jsonl
+
+With `--belt-gain` the person keeps its place on the treadmill's belt
+(`LandscapeConfig.belt_gain`) instead of its own pace, which moves with the onset; the share 0
+rows are then the landscapes of a person held at the belt's speed:
+
+    python experiments/landscapes/force_cost.py --belt-gain 1 \
+        --out experiments/landscapes/belt.jsonl
 """
 
 import argparse
@@ -33,8 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.records import collect, read_records
 from sim.landscape import Fell, LandscapeConfig, settled
+from sim.person import TrackingPerson
 from sim.smoothing import SmoothCost
 from sim.subjects import subject
 
@@ -44,16 +53,17 @@ MIN_ONSETS = 5
 ANKLES = [2, 5]
 
 
-def walk(job: tuple[int, float | None]) -> dict[str, Any]:
-    """One landscape point of subject `number` (unpowered if `p` is None): the model's net cost
-    and the person's impulses over the scored window (module docstring)."""
-    number, p = job
-    config = LandscapeConfig()
+def walk(job: tuple[int, float | None, float]) -> dict[str, Any]:
+    """One landscape point of subject `number` (unpowered if `p` is None) with the person's
+    `belt_gain`: the model's net cost, the person's impulses and the speed over the scored
+    window, and how far the person ended behind its place on the belt (module docstring)."""
+    number, p, belt_gain = job
+    config = LandscapeConfig(belt_gain=belt_gain)
     who = subject(number)
     try:
         walker = settled(who, config, p)
     except Fell:
-        return {"subject": number, "p": p, "fell": True}
+        return {"subject": number, "p": p, "belt_gain": belt_gain, "fell": True}
     walker.metabolics.reset_totals()
     start, x = walker.time, float(walker.data.qpos[0])
     impulse = dict.fromkeys(TERMS, 0.0)
@@ -64,12 +74,15 @@ def walk(job: tuple[int, float | None]) -> dict[str, Any]:
         impulse["every_joint"] += float(np.abs(torques).sum()) * walker.tick_s
     duration = walker.time - start
     scale = 1.0 / (duration * who.body.mass_kg)
+    assert isinstance(walker.person, TrackingPerson)
     return {
         "subject": number,
         "p": p,
+        "belt_gain": belt_gain,
         "fell": walker.fell,
         "net_w_per_kg": walker.metabolics.net_w_per_kg(),
         "speed_mps": (float(walker.data.qpos[0]) - x) / duration,
+        "behind_m": walker.person.behind_m,
         **{f"{term}_nm_per_kg": value * scale for term, value in impulse.items()},
     }
 
@@ -133,6 +146,12 @@ def main() -> None:
         default=[0.1, 0.25, 0.5],
         help="the force term's share of the unpowered net cost, each > 0",
     )
+    parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="how hard the person keeps its place on the belt (0: its own pace, the shipped one)",
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument(
@@ -150,12 +169,20 @@ def main() -> None:
     if args.table is not None:
         rows = list(read_records(args.table))
     else:
-        jobs = [(n, p) for n in args.subjects for p in [None, *onsets]]
+        try:
+            LandscapeConfig(belt_gain=args.belt_gain)
+        except ConfigError as exc:
+            parser.error(str(exc))
+        jobs = [(n, p, args.belt_gain) for n in args.subjects for p in [None, *onsets]]
         with ProcessPoolExecutor(args.workers) as pool:
             rows = collect(pool.map(walk, jobs), args.out)
     fell = [(r["subject"], r["p"]) for r in rows if r["fell"]]
     if fell:
         raise SystemExit(f"walks fell (subject, onset): {fell}; no landscape without them")
+    gains = {r["belt_gain"] for r in rows}
+    if len(gains) != 1:
+        raise SystemExit(f"rows of several belt gains {sorted(gains)}: one run's rows at a time")
+    print(f"belt gain {gains.pop():g}")
     print(table(rows, args.shares))
     print()
     print(speeds(rows))

@@ -9,6 +9,8 @@ from bilo.errors import ConfigError
 from sim import backend as sim_backend
 from sim import surrogate
 from sim.backend import PREROLL_S, SimBackend, breathing_of
+from sim.landscape import LandscapeConfig
+from sim.person import TrackingPerson
 from sim.reflex import ReflexPerson
 from sim.subjects import subject
 
@@ -166,6 +168,33 @@ def test_the_person_option_picks_who_walks_and_whose_landscape(reflex_terrain, m
     cheap = surrogate.create(BackendRequest(subject=0, options={"person": "reflex"}))
     assert asked[-1] == "reflex"
     assert cheap.subject.truth.p_optimum == reflex_terrain.truth().p_optimum
+
+
+def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(terrain, monkeypatch):
+    asked = []
+
+    def landscape(person, walks):
+        asked.append(walks)
+        return terrain
+
+    monkeypatch.setattr(sim_backend, "landscape_of", landscape)
+    backend = sim_backend.create(BackendRequest(subject=0, options={"belt_gain": 1}))
+    # One landscape for 1 and 1.0: the gain is a float in its key.
+    assert asked[0] == LandscapeConfig(belt_gain=1.0) and type(asked[0].belt_gain) is float
+    backend.set_mode(Mode.UNPOWERED)
+    backend.next_breath()
+    walker = backend.walker
+    assert walker is not None and isinstance(walker.person, TrackingPerson)
+    assert walker.person.belt_gain == 1.0
+    assert sim_backend.walks_of({}).belt_gain == 0.0
+    for bad in (-1.0, 6, "hard"):
+        with pytest.raises(ConfigError, match="belt_gain must be"):
+            sim_backend.create(BackendRequest(subject=0, options={"belt_gain": bad}))
+    with pytest.raises(ConfigError, match="belt_gain is the tracking person's"):
+        sim_backend.create(BackendRequest(subject=0, options={"person": "reflex", "belt_gain": 1}))
+    monkeypatch.setattr(surrogate, "landscape_of", landscape)
+    surrogate.create(BackendRequest(subject=0, options={"belt_gain": 0.5}))
+    assert asked[-1].belt_gain == 0.5
 
 
 def test_the_backend_gives_a_setting_to_each_leg_at_its_heel_strike(terrain):
