@@ -229,14 +229,20 @@ def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
     return LandscapeConfig(person=options.get("person", LandscapeConfig.person), belt_gain=belt)
 
 
+def who_walks(walks: LandscapeConfig) -> str:
+    """Who walks the landscape, in words: ``tracking person`` or, keeping its place on the
+    belt, ``tracking person, belt gain 1``."""
+    belt = f", belt gain {walks.belt_gain:g}" if walks.belt_gain else ""
+    return f"{walks.person} person{belt}"
+
+
 def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:
     """The subject's landscape, saying so on stderr when it must be computed first."""
     if landscape.find(subject.number, walks) is None:
         LOG.warning(
-            "subject %d: computing its landscape (%s person) once (about half a minute), "
-            "cached under %s",
+            "subject %d: computing its landscape (%s) once (about a minute), cached under %s",
             subject.number,
-            walks.person,
+            who_walks(walks),
             default_cache_dir(),
         )
     return landscape.load(subject, walks)
@@ -252,10 +258,10 @@ def truth_of(
     config = landscape.SurfaceConfig(walks=walks)
     if landscape.find(subject.number, config) is None:
         LOG.warning(
-            "subject %d: computing its onset-by-end surface (%s person) once (a few minutes), "
+            "subject %d: computing its onset-by-end surface (%s) once (a few minutes), "
             "cached under %s",
             subject.number,
-            walks.person,
+            who_walks(walks),
             default_cache_dir(),
         )
     return landscape.load_surface(subject, config).truth()

@@ -3,6 +3,7 @@
     python experiments/validation_study/run.py                      # sim, 8 subjects
     python experiments/validation_study/run.py --backend surrogate --subjects 16
     python experiments/validation_study/run.py --backend-opt person=reflex  # the reflex person
+    python experiments/validation_study/run.py --backend-opt belt_gain=1  # held to the belt
 
 Prints the study's Table II analogue (as `bilo study` does) and a per-subject table in Markdown.
 """

@@ -187,6 +187,9 @@ def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(terrain, m
     assert walker is not None and isinstance(walker.person, TrackingPerson)
     assert walker.person.belt_gain == 1.0
     assert sim_backend.walks_of({}).belt_gain == 0.0
+    # The note that a landscape is being computed says whose.
+    assert sim_backend.who_walks(asked[0]) == "tracking person, belt gain 1"
+    assert sim_backend.who_walks(LandscapeConfig()) == "tracking person"
     for bad in (-1.0, 6, "hard"):
         with pytest.raises(ConfigError, match="belt_gain must be"):
             sim_backend.create(BackendRequest(subject=0, options={"belt_gain": bad}))
