@@ -40,6 +40,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         "tendons under Geyer and Herr's reflexes; slower, experimental)",
     )
     parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="the tracking person keeps its place on the treadmill's belt, its push-off rising "
+        "by this much per metre behind, 0-5 (default 0: it keeps its own pace)",
+    )
+    parser.add_argument(
         "--assist-fraction",
         type=float,
         default=0.5,
@@ -72,6 +79,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         minutes=args.minutes,
         assist_fraction=args.assist_fraction,
         person=args.person,
+        belt_gain=args.belt_gain,
     )
     if args.rerun is None and not args.rerun_spawn:
         return walk(config, progress)

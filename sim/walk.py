@@ -49,6 +49,8 @@ class WalkConfig:
             pressure and peak late-stance dorsiflexion, as a fraction of 1.6 N m/kg x body mass.
         person: the gait controller (`WalkerConfig.person`): "tracking" (the default, route (a))
             or "reflex" (muscles and reflexes, route (b); see `experiments/reflex_search/`).
+        belt_gain: how hard the tracking person keeps its place on the belt
+            (`WalkerConfig.belt_gain`; 0, the default: its own pace).
     """
 
     subject: int = 0
@@ -58,6 +60,7 @@ class WalkConfig:
     warmup_s: float = 20.0
     assist_fraction: float = 0.5
     person: PersonKind = "tracking"
+    belt_gain: float = 0.0
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)
@@ -70,7 +73,12 @@ class WalkConfig:
         check_range("minutes", self.minutes, 0.0, 600.0, low_open=True)
         check_range("warmup_s", self.warmup_s, 5.0, 600.0)
         check_range("assist_fraction", self.assist_fraction, 0.0, 1.0, low_open=True)
-        WalkerConfig(person=self.person)  # checks the person's name, with its message
+        # Checks the person's name and its belt gain, with their messages.
+        self.walker_config()
+
+    def walker_config(self) -> WalkerConfig:
+        """How the walker is run."""
+        return WalkerConfig(person=self.person, belt_gain=self.belt_gain)
 
 
 class BareClock:
@@ -141,7 +149,7 @@ def walk(
     """
     walking = make_subject(config.subject)
     mass = walking.body.mass_kg
-    person = WalkerConfig(person=config.person)
+    person = config.walker_config()
     exo = None if config.exo == "none" else person.fitted_exo(config.assist_fraction)
     walker = Walker(walking, person, exo=exo)
     if recorder is not None:
@@ -170,6 +178,7 @@ def walk(
     return {
         "subject": config.subject,
         "person": config.person,
+        "belt_gain": config.belt_gain,
         "p": config.p,
         "exo": config.exo,
         "minutes": config.minutes,

@@ -92,6 +92,23 @@ def test_walk_with_the_reflex_person(capsys: pytest.CaptureFixture[str]) -> None
     assert result["joint_work_j_per_kg_per_stride"]["ankle"]["stance_positive"] > 0.0
 
 
+def test_walk_with_the_person_keeping_its_place_on_the_belt(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["walk", "--subject", "0", "--minutes", "0.5", "--no-exo", "--json", "--quiet"]
+    assert main([*argv, "--belt-gain", "1"]) == 0
+    held = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    own = json.loads(capsys.readouterr().out)
+    assert held["belt_gain"] == 1.0 and own["belt_gain"] == 0.0
+    # Subject 0 keeps 1.195 m/s at its own pace over 5 minutes, the belt's 1.200 on it.
+    assert abs(held["speed_mps"] - 1.2) < abs(own["speed_mps"] - 1.2)
+    assert main([*argv, "--belt-gain", "7"]) == 2
+    assert "belt_gain must be in [0, 5]" in capsys.readouterr().err
+    assert main([*argv, "--belt-gain", "1", "--person", "reflex"]) == 2
+    assert "belt_gain is the tracking person's" in capsys.readouterr().err
+
+
 def test_walk_summary_says_where_the_net_goes(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["walk", "--minutes", "0.1", "--no-exo"]) == 0
     out = capsys.readouterr().out
