@@ -48,6 +48,16 @@ def test_push_recovery(tmp_path: Path) -> None:
     assert len(rows.read_text().splitlines()) == 2
 
 
+def test_push_recovery_keeping_its_place_on_the_belt(tmp_path: Path) -> None:
+    rows = tmp_path / "push.jsonl"
+    args = ["--subjects", "0", "--dv", "0.1", "--moments", "1", "--after", "1", "--workers", "1"]
+    out = _run("push_recovery/run.py", *args, "--belt-gain", "1", "--out", str(rows))
+    assert "keeping its place on the belt (gain 1): 0 of 2 pushed walks fell" in out
+    assert {r["belt_gain"] for r in map(json.loads, rows.read_text().splitlines())} == {1.0}
+    refused = _refused("push_recovery/run.py", "--person", "reflex", "--belt-gain", "1")
+    assert "belt_gain is the tracking person's" in refused
+
+
 def test_switch_robustness(tmp_path: Path) -> None:
     rows = tmp_path / "switch.jsonl"
     args = ["--subjects", "0", "--from", "0.13", "0.3", "--holds", "1", "--after", "1"]

@@ -7,7 +7,8 @@ so the push lands at different phases of the gait), then `--after` seconds of wa
 body mass (m/s; `--dv`, forward and backward). With `--p P` the walker wears the device, idle
 through the 20 s warm-up and powered at onset P from then on. `--factors FILE` walks the
 tracking person with each subject's gains times the factors of a `../gait_search/frontier.py`
-result (`sim.calibration.scaled_gains`). Each walk is deterministic.
+result (`sim.calibration.scaled_gains`); `--belt-gain G` makes it keep its place on the
+treadmill's belt (`sim.walker.WalkerConfig.belt_gain`). Each walk is deterministic.
 Writes one JSON line per walk and prints, per subject and direction, how many of the moments
 each push survived and the largest push survived at every moment:
 
@@ -34,14 +35,15 @@ FIRST_PUSH_S = SWITCH_WARMUP_S + 10.0
 
 
 def shove(
-    job: tuple[str, int, float | None, float, float, float, dict[str, float]],
+    job: tuple[str, int, float | None, float, float, float, dict[str, float], float],
 ) -> dict[str, Any]:
     """One walk: a push of `dv` m/s (whole-body equivalent) at `at_s`, `after` s more; with the
     device powered at onset `p` from the warm-up's end if `p` is not None; the subject's own
-    gains scaled by the log factors, if any (`sim.calibration.scaled_gains`)."""
-    person, number, p, dv, at_s, after, log_factors = job
+    gains scaled by the log factors, if any (`sim.calibration.scaled_gains`); the person
+    keeping its place on the belt with `belt_gain`."""
+    person, number, p, dv, at_s, after, log_factors, belt_gain = job
     who = subject(number)
-    config = WalkerConfig(person=person)
+    config = WalkerConfig(person=person, belt_gain=belt_gain)
     gains = calibration.scaled_gains(number, log_factors) if log_factors else None
     walker = Walker(who, config, gains=gains, exo=None if p is None else config.fitted_exo())
     if p is not None:
@@ -50,6 +52,7 @@ def shove(
     outcome = push(walker, dv * who.body.mass_kg, at_s, after_s=after)
     return {
         "person": person,
+        "belt_gain": belt_gain,
         "subject": number,
         "p": p,
         "dv_mps": dv,
@@ -101,6 +104,12 @@ def main() -> None:
     parser.add_argument("--moments", type=int, default=6, help="push moments, 0.2 s apart")
     parser.add_argument("--p", type=float, default=None, help="wear the device, powered at P")
     parser.add_argument("--after", type=float, default=10.0)
+    parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument(
@@ -118,6 +127,10 @@ def main() -> None:
         parser.error(str(exc))
     if log_factors and args.person != "tracking":
         parser.error("--factors changes the tracking person's gains; the person is " + args.person)
+    try:
+        WalkerConfig(person=args.person, belt_gain=args.belt_gain)
+    except ConfigError as exc:
+        parser.error(str(exc))
     sizes = sorted(args.dv)
     jobs = [
         (
@@ -128,6 +141,7 @@ def main() -> None:
             FIRST_PUSH_S + MOMENT_STEP_S * k,
             args.after,
             log_factors,
+            args.belt_gain,
         )
         for n in args.subjects
         for sign in (1.0, -1.0)
@@ -140,6 +154,8 @@ def main() -> None:
     device = "no device" if args.p is None else f"device powered at p = {args.p:g}"
     if args.factors is not None:
         device += f", factors of {args.factors}"
+    if args.belt_gain:
+        device += f", keeping its place on the belt (gain {args.belt_gain:g})"
     print(f"{args.person} person, {device}: {falls} of {len(rows)} pushed walks fell")
     print(table(rows, sizes))
 

@@ -134,12 +134,13 @@ def test_walking_speed_does_not_drift() -> None:
 
 
 def test_a_person_keeping_its_place_on_the_belt_walks_at_the_belts_speed() -> None:
-    # Subject 0 keeps a pace of its own 1% or more below the belt's 1.2 m/s; keeping its place
-    # on the belt (`belt_gain`), it walks at the belt's speed once the place is taken, with
-    # its lag behind that place steady, not growing.
+    # Subject 0 in the idle device keeps a pace of its own about 3% below the belt's 1.2 m/s
+    # (1.195 without it); keeping its place on the belt (`belt_gain`), it walks at the belt's
+    # speed once the place is taken, its lag behind that place steady, not growing.
     speeds = {}
     for gain in (0.0, 1.0):
-        walker = Walker(subject(0), WalkerConfig(belt_gain=gain))
+        config = WalkerConfig(belt_gain=gain)
+        walker = Walker(subject(0), config, exo=config.fitted_exo())
         x = []
         for t in (40.0, 60.0, 80.0):
             while walker.time < t - 1e-9:
@@ -147,9 +148,9 @@ def test_a_person_keeping_its_place_on_the_belt_walks_at_the_belts_speed() -> No
             x.append(float(walker.data.qpos[0]))
         assert not walker.fell
         speeds[gain] = np.diff(x) / 20.0
-    assert np.all(speeds[0.0] < 1.19)
+    assert np.all(speeds[0.0] < 1.18)
     assert np.all(np.abs(speeds[1.0] - 1.2) < 0.003)
-    assert abs(walker.person.behind_m) < 0.3
+    assert 0.0 < walker.person.behind_m < 0.5
 
 
 def test_ankle_does_most_late_stance_positive_work(minute_walk: dict) -> None:
