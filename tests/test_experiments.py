@@ -66,6 +66,16 @@ def test_switch_robustness(tmp_path: Path) -> None:
     assert len(rows.read_text().splitlines()) == 2
 
 
+def test_switch_robustness_keeping_its_place_on_the_belt(tmp_path: Path) -> None:
+    rows = tmp_path / "switch.jsonl"
+    args = ["--subjects", "0", "--holds", "1", "--after", "1", "--belt-gain", "1"]
+    out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
+    assert "(keeping its place on the belt (gain 1)), onset 0.13 -> 0.58: 0 of 1 fell" in out
+    assert json.loads(rows.read_text())["belt_gain"] == 1.0
+    refused = _refused("switch_robustness/run.py", "--person", "reflex", "--belt-gain", "1")
+    assert "belt_gain is the tracking person's" in refused
+
+
 def test_push_recovery_with_frontier_factors(tmp_path: Path) -> None:
     found = tmp_path / "frontier.json"
     found.write_text(json.dumps({"log_factors": {"torso_kd": math.log(1.25)}}))

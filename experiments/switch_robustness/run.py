@@ -11,8 +11,9 @@ of each subject's `TrackingGains` (its calibration's, `sim.calibration`) changed
 FILE` with each subject's gains times the factors of a `../gait_search/frontier.py` result
 (`sim.calibration.scaled_gains`), before any `--gain`. `--at-heel-strike`: each leg takes the new
 onset at its next heel strike, as the sim backend gives its settings, instead of at the next
-control tick. Writes one JSON line per walk and prints a Markdown table (subjects, first and new
-onsets by hold times):
+control tick. `--belt-gain G`: the tracking person keeps its place on the treadmill's belt
+(`sim.walker.WalkerConfig.belt_gain`). Writes one JSON line per walk and prints a Markdown
+table (subjects, first and new onsets by hold times):
 
     python experiments/switch_robustness/run.py --person tracking \\
         --holds 100 150 200 250 300 350 400 --out experiments/switch_robustness/tracking.jsonl
@@ -38,7 +39,8 @@ from sim.walker import Walker, WalkerConfig
 class Jump:
     """One walk: `hold` seconds at onset `first`, then `after` seconds at `second` (taken at
     each leg's heel strike if `at_heel_strike`); the subject's own gains scaled by the log
-    factors (`sim.calibration.scaled_gains`), then fields replaced by `changes`."""
+    factors (`sim.calibration.scaled_gains`), then fields replaced by `changes`; the person
+    keeping its place on the belt with `belt_gain`."""
 
     person: str
     number: int
@@ -49,6 +51,7 @@ class Jump:
     log_factors: dict[str, float]
     changes: dict[str, float]
     at_heel_strike: bool
+    belt_gain: float = 0.0
 
 
 def jump(job: Jump) -> dict[str, Any]:
@@ -56,7 +59,7 @@ def jump(job: Jump) -> dict[str, Any]:
     gains = None
     if job.changes or job.log_factors:
         gains = replace(calibration.scaled_gains(job.number, job.log_factors), **job.changes)
-    config = WalkerConfig(person=job.person)
+    config = WalkerConfig(person=job.person, belt_gain=job.belt_gain)
     walker = Walker(subject(job.number), config, gains=gains, exo=config.fitted_exo())
     outcome = switch(
         walker, job.first, job.hold, job.second, job.after, at_heel_strike=job.at_heel_strike
@@ -68,6 +71,7 @@ def jump(job: Jump) -> dict[str, Any]:
         "to": job.second,
         "hold_s": job.hold,
         "at_heel_strike": job.at_heel_strike,
+        "belt_gain": job.belt_gain,
         "fell_before_jump": outcome.fell_before,
         "fell": outcome.fell,
         "fell_s_after_jump": outcome.fell_s_after,
@@ -133,6 +137,12 @@ def main() -> None:
         help="each leg takes the new onset at its next heel strike (the sim backend's way)",
     )
     parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
+    )
+    parser.add_argument(
         "--gain",
         action="append",
         default=[],
@@ -155,9 +165,22 @@ def main() -> None:
         parser.error(
             "--gain and --factors change the tracking person's gains; the person is " + args.person
         )
+    try:
+        WalkerConfig(person=args.person, belt_gain=args.belt_gain)
+    except ConfigError as exc:
+        parser.error(str(exc))
     jobs = [
         Jump(
-            args.person, n, h, first, second, args.after, log_factors, changes, args.at_heel_strike
+            args.person,
+            n,
+            h,
+            first,
+            second,
+            args.after,
+            log_factors,
+            changes,
+            args.at_heel_strike,
+            args.belt_gain,
         )
         for n in args.subjects
         for first in args.firsts
@@ -175,6 +198,7 @@ def main() -> None:
         ([f"factors of {args.factors}"] if args.factors else [])
         + args.gain
         + (["at heel strike"] if args.at_heel_strike else [])
+        + ([f"keeping its place on the belt (gain {args.belt_gain:g})"] if args.belt_gain else [])
     )
     changed = f" ({changed})" if changed else ""
     print(
