@@ -149,6 +149,16 @@ def test_walk_benchmark(tmp_path: Path) -> None:
     assert "| 0 | powered | 0.3 | False |" in out
     assert "| subject | exo | p | hip W/kg |" in out
     assert len(rows.read_text().splitlines()) == 2
+    assert {r["belt_gain"] for r in map(json.loads, rows.read_text().splitlines())} == {0.0}
+
+
+def test_walk_benchmark_keeping_its_place_on_the_belt(tmp_path: Path) -> None:
+    rows = tmp_path / "walks.jsonl"
+    args = ["--minutes", "0.1", "--subjects", "0", "--onsets", "--events-minutes", "0"]
+    _run("walk_benchmark/run.py", *args, "--belt-gain", "1", "--out", str(rows))
+    assert json.loads(rows.read_text())["belt_gain"] == 1.0
+    refused = _refused("walk_benchmark/run.py", "--person", "reflex", "--belt-gain", "1")
+    assert "belt_gain is the tracking person's" in refused
 
 
 def test_validation_study(tmp_path: Path) -> None:

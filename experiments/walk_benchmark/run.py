@@ -6,7 +6,10 @@ gait table in Markdown, then where each walk's work and net cost go (`work_table
 
     python experiments/walk_benchmark/run.py [--person tracking|reflex] [--minutes 60]
         [--subjects 0 1 ... 7] [--onsets 0.1 0.35 0.6] [--assist-fraction 0.5] [--events-minutes 10]
-        [--workers 1] [--out FILE]
+        [--belt-gain 0] [--workers 1] [--out FILE]
+
+`--belt-gain G` walks the tracking person keeping its place on the treadmill's belt
+(`sim.walker.WalkerConfig.belt_gain`; 0, the default: its own pace).
 
 It first checks the force plates' gait events against the simulator's contact changes over
 `--events-minutes` of subject 0's walk.
@@ -18,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from bilo.errors import ConfigError
 from sim.eventcheck import check_events
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
@@ -115,11 +119,21 @@ def main() -> None:
         "--no-unassisted", dest="unassisted", action="store_false", help="skip the unassisted walks"
     )
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
+    parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="walks at a time")
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
+    try:
+        config = WalkerConfig(person=args.person, belt_gain=args.belt_gain)
+    except ConfigError as exc:
+        parser.error(str(exc))
     if args.events_minutes > 0:
-        walker = Walker(subject(0), WalkerConfig(person=args.person))
+        walker = Walker(subject(0), config)
         check = check_events(walker, 60.0 * args.events_minutes)
         print(
             f"events over {args.events_minutes:g} min, subject 0: {check} ok={check.ok} "
@@ -133,6 +147,7 @@ def main() -> None:
             "minutes": args.minutes,
             "person": args.person,
             "assist_fraction": args.assist_fraction,
+            "belt_gain": args.belt_gain,
         }
         if args.unassisted:
             configs.append(WalkConfig(**common))
