@@ -6,13 +6,39 @@ import time
 
 from bilo.command import Command, Result
 from bilo.commands.common import add_rerun
+from bilo.errors import ConfigError
 from bilo.progress import Progress
 from sim import calibration
 from sim.body import build_model
 from sim.calibrate import ACCEPTED, CALIBRATED, TARGETS, CalibrationConfig, calibrate
+from sim.person import MAX_BELT_GAIN
 from sim.recording import WalkRecorder
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
+from sim.walker import PersonKind, WalkerConfig
+
+
+def add_belt_gain(parser: argparse.ArgumentParser) -> None:
+    """The ``--belt-gain`` option of `bilo walk` and the experiment scripts
+    (`WalkerConfig.belt_gain`)."""
+    parser.add_argument(
+        "--belt-gain",
+        type=float,
+        default=0.0,
+        help="the tracking person keeps its place on the treadmill's belt, its push-off rising "
+        f"by this much per metre behind, 0-{MAX_BELT_GAIN:g} (default 0: it keeps its own pace)",
+    )
+
+
+def walker_config_of(
+    parser: argparse.ArgumentParser, person: PersonKind, belt_gain: float
+) -> WalkerConfig:
+    """The walker's config from a script's options, or the parser's exit 2 with the config's
+    reason, before any walk starts in a worker."""
+    try:
+        return WalkerConfig(person=person, belt_gain=belt_gain)
+    except ConfigError as exc:
+        parser.error(str(exc))
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,13 +65,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the gait controller: tracking (default) or reflex (muscles with compliant "
         "tendons under Geyer and Herr's reflexes; slower, experimental)",
     )
-    parser.add_argument(
-        "--belt-gain",
-        type=float,
-        default=0.0,
-        help="the tracking person keeps its place on the treadmill's belt, its push-off rising "
-        "by this much per metre behind, 0-5 (default 0: it keeps its own pace)",
-    )
+    add_belt_gain(parser)
     parser.add_argument(
         "--assist-fraction",
         type=float,

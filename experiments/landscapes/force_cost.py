@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from bilo.errors import ConfigError
 from bilo.records import collect, read_records
+from sim.commands import add_belt_gain, walker_config_of
 from sim.landscape import Fell, LandscapeConfig, settled
 from sim.person import TrackingPerson
 from sim.smoothing import SmoothCost
@@ -146,12 +146,7 @@ def main() -> None:
         default=[0.1, 0.25, 0.5],
         help="the force term's share of the unpowered net cost, each > 0",
     )
-    parser.add_argument(
-        "--belt-gain",
-        type=float,
-        default=0.0,
-        help="how hard the person keeps its place on the belt (0: its own pace, the shipped one)",
-    )
+    add_belt_gain(parser)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument(
@@ -169,10 +164,7 @@ def main() -> None:
     if args.table is not None:
         rows = list(read_records(args.table))
     else:
-        try:
-            LandscapeConfig(belt_gain=args.belt_gain)
-        except ConfigError as exc:
-            parser.error(str(exc))
+        walker_config_of(parser, LandscapeConfig.person, args.belt_gain)
         jobs = [(n, p, args.belt_gain) for n in args.subjects for p in [None, *onsets]]
         with ProcessPoolExecutor(args.workers) as pool:
             rows = collect(pool.map(walk, jobs), args.out)

@@ -24,6 +24,7 @@ from typing import Any
 from bilo.errors import ConfigError
 from bilo.records import collect
 from sim import calibration
+from sim.commands import add_belt_gain, walker_config_of
 from sim.subjects import subject
 from sim.walk import SWITCH_WARMUP_S, push, walk_until
 from sim.walker import Walker, WalkerConfig
@@ -104,12 +105,7 @@ def main() -> None:
     parser.add_argument("--moments", type=int, default=6, help="push moments, 0.2 s apart")
     parser.add_argument("--p", type=float, default=None, help="wear the device, powered at P")
     parser.add_argument("--after", type=float, default=10.0)
-    parser.add_argument(
-        "--belt-gain",
-        type=float,
-        default=0.0,
-        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
-    )
+    add_belt_gain(parser)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument(
@@ -127,10 +123,7 @@ def main() -> None:
         parser.error(str(exc))
     if log_factors and args.person != "tracking":
         parser.error("--factors changes the tracking person's gains; the person is " + args.person)
-    try:
-        WalkerConfig(person=args.person, belt_gain=args.belt_gain)
-    except ConfigError as exc:
-        parser.error(str(exc))
+    walker_config_of(parser, args.person, args.belt_gain)
     sizes = sorted(args.dv)
     jobs = [
         (

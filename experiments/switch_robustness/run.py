@@ -29,6 +29,7 @@ from typing import Any
 from bilo.errors import ConfigError
 from bilo.records import collect
 from sim import calibration
+from sim.commands import add_belt_gain, walker_config_of
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walk import switch
@@ -136,12 +137,7 @@ def main() -> None:
         action="store_true",
         help="each leg takes the new onset at its next heel strike (the sim backend's way)",
     )
-    parser.add_argument(
-        "--belt-gain",
-        type=float,
-        default=0.0,
-        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
-    )
+    add_belt_gain(parser)
     parser.add_argument(
         "--gain",
         action="append",
@@ -165,10 +161,7 @@ def main() -> None:
         parser.error(
             "--gain and --factors change the tracking person's gains; the person is " + args.person
         )
-    try:
-        WalkerConfig(person=args.person, belt_gain=args.belt_gain)
-    except ConfigError as exc:
-        parser.error(str(exc))
+    walker_config_of(parser, args.person, args.belt_gain)
     jobs = [
         Jump(
             args.person,

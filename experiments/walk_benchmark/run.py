@@ -21,11 +21,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from bilo.errors import ConfigError
+from sim.commands import add_belt_gain, walker_config_of
 from sim.eventcheck import check_events
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
-from sim.walker import Walker, WalkerConfig
+from sim.walker import Walker
 
 HERE = Path(__file__).resolve().parent
 COLUMNS = [
@@ -119,19 +119,11 @@ def main() -> None:
         "--no-unassisted", dest="unassisted", action="store_false", help="skip the unassisted walks"
     )
     parser.add_argument("--person", choices=("tracking", "reflex"), default="tracking")
-    parser.add_argument(
-        "--belt-gain",
-        type=float,
-        default=0.0,
-        help="the tracking person keeps its place on the belt (0: its own pace, the default)",
-    )
+    add_belt_gain(parser)
     parser.add_argument("--workers", type=int, default=1, help="walks at a time")
     parser.add_argument("--out", type=Path, default=HERE / "results.jsonl")
     args = parser.parse_args()
-    try:
-        config = WalkerConfig(person=args.person, belt_gain=args.belt_gain)
-    except ConfigError as exc:
-        parser.error(str(exc))
+    config = walker_config_of(parser, args.person, args.belt_gain)
     if args.events_minutes > 0:
         walker = Walker(subject(0), config)
         check = check_events(walker, 60.0 * args.events_minutes)
