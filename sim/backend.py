@@ -26,8 +26,11 @@ The backend option ``person`` picks who walks (`sim.walker.WalkerConfig.person`)
 from its physics; each person has its own landscapes, measured with the device fitted to its
 gait. The option ``belt_gain`` makes the tracking person keep its place on the treadmill's belt
 (`sim.walker.WalkerConfig.belt_gain`; default 0, its own pace, which moves with the onset by
-2-6%): its landscapes are then computed on first use and cached, and the same person walks in
-the loop. The `surrogate` backend takes the same options.
+2-6%), and ``slack_dorsiflexion_deg`` fits the device's strap to be slack only up to that ankle
+angle at OFF pressure (`sim.walker.WalkerConfig.fitted_exo`; default the person's fit, 25
+degrees for the tracking person): their landscapes are then computed on first use and cached,
+and the same person in the same device walks in the loop. The `surrogate` backend takes the
+same options.
 """
 
 import logging
@@ -54,10 +57,8 @@ from bilo.breath import (
 )
 from bilo.errors import ConfigError, RunError
 from bilo.parameters import check_setting, require_parameters
-from bilo.validation import check_range
 from sim import landscape
 from sim.landscape import Landscape, LandscapeConfig
-from sim.person import MAX_BELT_GAIN
 from sim.provenance import default_cache_dir
 from sim.recording import WalkRecorder
 from sim.subjects import Subject
@@ -68,7 +69,7 @@ from sim.walker import Walker
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
 # The options of the sim and surrogate backends beside the breath model's (`walks_of`).
-OWN_OPTIONS = ("person", "belt_gain")
+OWN_OPTIONS = ("person", "belt_gain", "slack_dorsiflexion_deg")
 TICKS_PER_CHUNK = 250
 
 
@@ -218,22 +219,22 @@ def breathing_of(subject: Subject, terrain: Landscape, options: dict[str, Any]) 
 
 
 def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
-    """How the subject's landscape is walked and who walks in the loop: the person the backend
-    option ``person`` names (default tracking; `WalkerConfig` refuses another name), keeping
-    its place on the belt as hard as ``belt_gain`` says (default 0: its own pace;
-    `WalkerConfig.belt_gain`)."""
-    # As a float, so that belt_gain=1 and belt_gain=1.0 name one cached landscape.
-    belt = check_range(
-        "belt_gain", options.get("belt_gain", LandscapeConfig.belt_gain), 0.0, MAX_BELT_GAIN
-    )
-    return LandscapeConfig(person=options.get("person", LandscapeConfig.person), belt_gain=belt)
+    """How the subject's landscape is walked and who walks in the loop: the `OWN_OPTIONS` given,
+    as `LandscapeConfig`'s fields (which checks them): the person the option ``person`` names
+    (default tracking), keeping its place on the belt as hard as ``belt_gain`` says (default 0:
+    its own pace; `WalkerConfig.belt_gain`), the device's strap slack up to
+    ``slack_dorsiflexion_deg`` (default: the person's fit; `WalkerConfig.fitted_exo`)."""
+    return LandscapeConfig(**{name: options[name] for name in OWN_OPTIONS if name in options})
 
 
 def who_walks(walks: LandscapeConfig) -> str:
     """Who walks the landscape, in words: ``tracking person`` or, keeping its place on the
-    belt, ``tracking person, belt gain 1``."""
+    belt in a device whose strap is slack up to 15 degrees, ``tracking person, belt gain 1,
+    strap slack to 15 deg``."""
     belt = f", belt gain {walks.belt_gain:g}" if walks.belt_gain else ""
-    return f"{walks.person} person{belt}"
+    slack = walks.slack_dorsiflexion_deg
+    strap = "" if slack is None else f", strap slack to {slack:g} deg"
+    return f"{walks.person} person{belt}{strap}"
 
 
 def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:

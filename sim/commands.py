@@ -30,6 +30,18 @@ def add_belt_gain(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_strap_slack(parser: argparse.ArgumentParser) -> None:
+    """The ``--slack-deg`` option of `bilo walk` and the landscape scripts
+    (`WalkerConfig.fitted_exo`)."""
+    parser.add_argument(
+        "--slack-deg",
+        type=float,
+        default=None,
+        help="fit the device's strap to be slack at OFF pressure only up to this ankle "
+        "dorsiflexion, 0-30 degrees (default: the person's fit, 25 for the tracking person)",
+    )
+
+
 def walker_config_of(
     parser: argparse.ArgumentParser, person: PersonKind, belt_gain: float
 ) -> WalkerConfig:
@@ -66,6 +78,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         "tendons under Geyer and Herr's reflexes; slower, experimental)",
     )
     add_belt_gain(parser)
+    add_strap_slack(parser)
     parser.add_argument(
         "--assist-fraction",
         type=float,
@@ -100,6 +113,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         assist_fraction=args.assist_fraction,
         person=args.person,
         belt_gain=args.belt_gain,
+        slack_dorsiflexion_deg=args.slack_deg,
     )
     if args.rerun is None and not args.rerun_spawn:
         return walk(config, progress)

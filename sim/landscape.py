@@ -80,6 +80,15 @@ RETRIES = 3
 RETRY_SHIFT_S = 0.5
 
 
+# LandscapeConfig's ranged numbers: (field, low, high).
+_RANGES = (
+    ("grid_step", 0.005, 0.225),
+    ("warmup_s", 5.0, 600.0),
+    ("settle_s", 0.0, 600.0),
+    ("measure_s", 10.0, 3600.0),
+)
+
+
 @dataclass(frozen=True)
 class LandscapeConfig:
     """How a landscape is measured.
@@ -96,6 +105,12 @@ class LandscapeConfig:
             (`WalkerConfig.activation_s`; 0, the shipped landscapes').
         belt_gain: how hard the tracking person keeps its place on the belt
             (`WalkerConfig.belt_gain`; 0, the shipped landscapes').
+        slack_dorsiflexion_deg: the ankle angle up to which the device's strap is slack at OFF
+            pressure (`ExoConfig.slack_dorsiflexion_deg`); None, the shipped landscapes': the
+            person's fit (`sim.walker.DEVICE_FIT_DEG`).
+
+    Numbers are stored as floats, so that a config given 1 and one given 1.0 are one config,
+    under one cache key (`code_key`).
     """
 
     grid_step: float = 0.025
@@ -106,15 +121,20 @@ class LandscapeConfig:
     person: PersonKind = "tracking"
     activation_s: float = 0.0
     belt_gain: float = 0.0
+    slack_dorsiflexion_deg: float | None = None
 
     def __post_init__(self) -> None:
-        check_range("grid_step", self.grid_step, 0.005, 0.225)
-        check_range("warmup_s", self.warmup_s, 5.0, 600.0)
-        check_range("settle_s", self.settle_s, 0.0, 600.0)
-        check_range("measure_s", self.measure_s, 10.0, 3600.0)
+        # Frozen: the validated values are stored once, as floats.
+        for name, low, high in _RANGES:
+            object.__setattr__(self, name, check_range(name, getattr(self, name), low, high))
+        # Their ranges are the walker's and the device's, checked with their messages below.
+        for name in ("activation_s", "belt_gain", "slack_dorsiflexion_deg"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, check_range(name, value))
         check_int("chunks", self.chunks, 2, 100)
-        # Validates the person's name, its activation lag and its belt gain.
-        _ = self.walker_config
+        # The person's name, its activation lag and belt gain, and the device's fit.
+        _ = self.exo
 
     @property
     def walker_config(self) -> WalkerConfig:
@@ -126,7 +146,7 @@ class LandscapeConfig:
     @property
     def exo(self) -> ExoConfig:
         """The device every walk wears."""
-        return self.walker_config.fitted_exo()
+        return self.walker_config.fitted_exo(slack_dorsiflexion_deg=self.slack_dorsiflexion_deg)
 
     def grid(self) -> FloatArray:
         lo, hi = MAPPED_RANGE

@@ -51,6 +51,8 @@ class WalkConfig:
             or "reflex" (muscles and reflexes, route (b); see `experiments/reflex_search/`).
         belt_gain: how hard the tracking person keeps its place on the belt
             (`WalkerConfig.belt_gain`; 0, the default: its own pace).
+        slack_dorsiflexion_deg: the ankle angle up to which the device's strap is slack at OFF
+            pressure (`WalkerConfig.fitted_exo`; None, the default: the person's fit).
     """
 
     subject: int = 0
@@ -61,6 +63,7 @@ class WalkConfig:
     assist_fraction: float = 0.5
     person: PersonKind = "tracking"
     belt_gain: float = 0.0
+    slack_dorsiflexion_deg: float | None = None
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)
@@ -73,8 +76,10 @@ class WalkConfig:
         check_range("minutes", self.minutes, 0.0, 600.0, low_open=True)
         check_range("warmup_s", self.warmup_s, 5.0, 600.0)
         check_range("assist_fraction", self.assist_fraction, 0.0, 1.0, low_open=True)
-        # Checks the person's name and its belt gain, with their messages.
-        self.walker_config()
+        if self.slack_dorsiflexion_deg is not None and self.exo == "none":
+            raise ConfigError("slack_dorsiflexion_deg fits the device's strap: exo is none")
+        # Checks the person's name, its belt gain and the device's fit, with their messages.
+        self.walker_config().fitted_exo(self.assist_fraction, self.slack_dorsiflexion_deg)
 
     def walker_config(self) -> WalkerConfig:
         """How the walker is run."""
@@ -150,7 +155,11 @@ def walk(
     walking = make_subject(config.subject)
     mass = walking.body.mass_kg
     person = config.walker_config()
-    exo = None if config.exo == "none" else person.fitted_exo(config.assist_fraction)
+    exo = (
+        None
+        if config.exo == "none"
+        else person.fitted_exo(config.assist_fraction, config.slack_dorsiflexion_deg)
+    )
     walker = Walker(walking, person, exo=exo)
     if recorder is not None:
         recorder.follow(walker)
@@ -179,6 +188,7 @@ def walk(
         "subject": config.subject,
         "person": config.person,
         "belt_gain": config.belt_gain,
+        "slack_dorsiflexion_deg": None if exo is None else exo.slack_dorsiflexion_deg,
         "p": config.p,
         "exo": config.exo,
         "minutes": config.minutes,

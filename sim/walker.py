@@ -115,9 +115,15 @@ class WalkerConfig:
         assert self.substeps is not None
         return self.substeps
 
-    def fitted_exo(self, assist_fraction: float = 0.5) -> ExoConfig:
-        """The exoskeleton fitted to this person's gait (`DEVICE_FIT_DEG`)."""
+    def fitted_exo(
+        self, assist_fraction: float = 0.5, slack_dorsiflexion_deg: float | None = None
+    ) -> ExoConfig:
+        """The exoskeleton fitted to this person's gait (`DEVICE_FIT_DEG`), its strap slack up
+        to `slack_dorsiflexion_deg` instead where given (`ExoConfig.slack_dorsiflexion_deg`: a
+        lab's fitting choice, which the seed does not report)."""
         sizing, slack = DEVICE_FIT_DEG[self.person]
+        if slack_dorsiflexion_deg is not None:
+            slack = slack_dorsiflexion_deg
         return ExoConfig(
             assist_fraction=assist_fraction,
             sizing_dorsiflexion_deg=sizing,

@@ -224,9 +224,11 @@ def test_force_cost(tmp_path: Path) -> None:
     # The walker keeps about the belt's speed, each walk its own: the shipped person keeps a
     # pace of its own, unpowered below the belt's, and ends metres behind its place on it.
     assert all(1.1 < walks[p]["speed_mps"] < 1.3 for p in walks)
-    assert all(walks[p]["belt_gain"] == 0.0 for p in walks)
+    assert all(
+        (walks[p]["belt_gain"], walks[p]["slack_dorsiflexion_deg"]) == (0.0, 25.0) for p in walks
+    )
     assert walks[None]["speed_mps"] < 1.19 and walks[None]["behind_m"] > 3.0
-    assert "belt gain 0\n" in out
+    assert "belt gain 0, strap slack to 25 degrees\n" in out
     assert "| subject | unpowered | 0.13 | 0.23 | 0.33 | 0.43 | 0.58 |" in out
     assert _run("landscapes/force_cost.py", *args, "--table", str(rows)) == out
 
@@ -236,13 +238,15 @@ def test_force_cost_with_the_person_keeping_its_place_on_the_belt(tmp_path: Path
     onsets = ["0.13", "0.23", "0.33", "0.43", "0.58"]
     args = ["--subjects", "0", "--onsets", *onsets, "--belt-gain", "1", "--workers", "2"]
     out = _run("landscapes/force_cost.py", *args, "--out", str(rows))
-    assert "belt gain 1\n" in out
+    assert "belt gain 1, strap slack to 25 degrees\n" in out
     walks = {r["p"]: r for r in map(json.loads, rows.read_text().splitlines())}
     # Subject 0 walks 1.15-1.19 m/s on its own (above); keeping its place, at the belt's speed
     # in every condition, a few tenths of a metre behind its place.
     assert all(abs(walks[p]["speed_mps"] - 1.2) < 0.003 for p in walks)
     assert all(0.0 < walks[p]["behind_m"] < 0.5 for p in walks)
     assert "belt_gain must be in [0, 5]" in _refused("landscapes/force_cost.py", "--belt-gain", "9")
+    refused = _refused("landscapes/force_cost.py", "--slack-deg", "40")
+    assert "slack_dorsiflexion_deg must be in [0, 30]" in refused
 
 
 def _refused(script: str, *args: str) -> str:

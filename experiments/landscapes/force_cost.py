@@ -30,6 +30,13 @@ rows are then the landscapes of a person held at the belt's speed:
 
     python experiments/landscapes/force_cost.py --belt-gain 1 \
         --out experiments/landscapes/belt.jsonl
+
+With `--slack-deg` the device's strap is fitted shorter or longer (slack at OFF pressure up to
+that dorsiflexion, `LandscapeConfig.slack_dorsiflexion_deg`; the tracking person's fit is 25
+degrees); `experiments/landscapes/README.md`, "The strap's fit":
+
+    python experiments/landscapes/force_cost.py --belt-gain 1 --slack-deg 15 \
+        --out experiments/landscapes/belt-slack15.jsonl
 """
 
 import argparse
@@ -40,12 +47,14 @@ from typing import Any
 
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.records import collect, read_records
-from sim.commands import add_belt_gain, walker_config_of
+from sim.commands import add_belt_gain, add_strap_slack
 from sim.landscape import Fell, LandscapeConfig, settled
 from sim.person import TrackingPerson
 from sim.smoothing import SmoothCost
 from sim.subjects import subject
+from sim.walker import DEVICE_FIT_DEG
 
 TERMS = ("plantarflexor", "every_joint")
 # A smoothing spline needs five points (scipy's make_smoothing_spline).
@@ -53,17 +62,24 @@ MIN_ONSETS = 5
 ANKLES = [2, 5]
 
 
-def walk(job: tuple[int, float | None, float]) -> dict[str, Any]:
+def walk(job: tuple[int, float | None, float, float | None]) -> dict[str, Any]:
     """One landscape point of subject `number` (unpowered if `p` is None) with the person's
-    `belt_gain`: the model's net cost, the person's impulses and the speed over the scored
-    window, and how far the person ended behind its place on the belt (module docstring)."""
-    number, p, belt_gain = job
-    config = LandscapeConfig(belt_gain=belt_gain)
+    `belt_gain`, in the device whose strap is slack up to `slack` degrees (None: the person's
+    fit): the model's net cost, the person's impulses and the speed over the scored window, and
+    how far the person ended behind its place on the belt (module docstring)."""
+    number, p, belt_gain, slack = job
+    config = LandscapeConfig(belt_gain=belt_gain, slack_dorsiflexion_deg=slack)
     who = subject(number)
+    fit = {
+        "subject": number,
+        "p": p,
+        "belt_gain": belt_gain,
+        "slack_dorsiflexion_deg": config.exo.slack_dorsiflexion_deg,
+    }
     try:
         walker = settled(who, config, p)
     except Fell:
-        return {"subject": number, "p": p, "belt_gain": belt_gain, "fell": True}
+        return {**fit, "fell": True}
     walker.metabolics.reset_totals()
     start, x = walker.time, float(walker.data.qpos[0])
     impulse = dict.fromkeys(TERMS, 0.0)
@@ -76,9 +92,7 @@ def walk(job: tuple[int, float | None, float]) -> dict[str, Any]:
     scale = 1.0 / (duration * who.body.mass_kg)
     assert isinstance(walker.person, TrackingPerson)
     return {
-        "subject": number,
-        "p": p,
-        "belt_gain": belt_gain,
+        **fit,
         "fell": walker.fell,
         "net_w_per_kg": walker.metabolics.net_w_per_kg(),
         "speed_mps": (float(walker.data.qpos[0]) - x) / duration,
@@ -147,6 +161,7 @@ def main() -> None:
         help="the force term's share of the unpowered net cost, each > 0",
     )
     add_belt_gain(parser)
+    add_strap_slack(parser)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument(
@@ -164,17 +179,29 @@ def main() -> None:
     if args.table is not None:
         rows = list(read_records(args.table))
     else:
-        walker_config_of(parser, LandscapeConfig.person, args.belt_gain)
-        jobs = [(n, p, args.belt_gain) for n in args.subjects for p in [None, *onsets]]
+        try:
+            LandscapeConfig(belt_gain=args.belt_gain, slack_dorsiflexion_deg=args.slack_deg)
+        except ConfigError as exc:
+            parser.error(str(exc))
+        jobs = [
+            (n, p, args.belt_gain, args.slack_deg) for n in args.subjects for p in [None, *onsets]
+        ]
         with ProcessPoolExecutor(args.workers) as pool:
             rows = collect(pool.map(walk, jobs), args.out)
     fell = [(r["subject"], r["p"]) for r in rows if r["fell"]]
     if fell:
         raise SystemExit(f"walks fell (subject, onset): {fell}; no landscape without them")
-    gains = {r["belt_gain"] for r in rows}
-    if len(gains) != 1:
-        raise SystemExit(f"rows of several belt gains {sorted(gains)}: one run's rows at a time")
-    print(f"belt gain {gains.pop():g}")
+    # Rows of before the strap's fit was an option wore the tracking person's fit.
+    fits = {
+        (r["belt_gain"], r.get("slack_dorsiflexion_deg", DEVICE_FIT_DEG["tracking"][1]))
+        for r in rows
+    }
+    if len(fits) != 1:
+        raise SystemExit(
+            f"rows of several (belt gain, strap slack) {sorted(fits)}: one run's rows at a time"
+        )
+    gain, slack = fits.pop()
+    print(f"belt gain {gain:g}, strap slack to {slack:g} degrees")
     print(table(rows, args.shares))
     print()
     print(speeds(rows))

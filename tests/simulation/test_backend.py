@@ -200,6 +200,33 @@ def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(terrain, m
     assert asked[-1].belt_gain == 0.5
 
 
+def test_the_strap_option_fits_the_device_in_the_loop_and_its_landscape(terrain, monkeypatch):
+    asked = []
+
+    def landscape(person, walks):
+        asked.append(walks)
+        return terrain
+
+    monkeypatch.setattr(sim_backend, "landscape_of", landscape)
+    options = {"belt_gain": 1, "slack_dorsiflexion_deg": 15}
+    backend = sim_backend.create(BackendRequest(subject=0, options=options))
+    assert asked == [LandscapeConfig(belt_gain=1.0, slack_dorsiflexion_deg=15.0)]
+    backend.set_mode(Mode.UNPOWERED)
+    backend.next_breath()
+    walker = backend.walker
+    assert walker is not None and walker.device is not None
+    assert walker.device.config == asked[0].exo
+    assert walker.device.config.slack_dorsiflexion_deg == 15.0
+    assert sim_backend.walks_of({}).slack_dorsiflexion_deg is None
+    assert sim_backend.who_walks(asked[0]) == "tracking person, belt gain 1, strap slack to 15 deg"
+    for bad in (-1.0, 31, "short"):
+        with pytest.raises(ConfigError, match="slack_dorsiflexion_deg must be"):
+            sim_backend.create(BackendRequest(subject=0, options={"slack_dorsiflexion_deg": bad}))
+    monkeypatch.setattr(surrogate, "landscape_of", landscape)
+    surrogate.create(BackendRequest(subject=0, options={"slack_dorsiflexion_deg": 20}))
+    assert asked[-1].slack_dorsiflexion_deg == 20.0
+
+
 def test_the_backend_gives_a_setting_to_each_leg_at_its_heel_strike(terrain):
     backend = _noise_free(terrain)
     backend.set_mode(Mode.POWERED, {"onset": 0.4})

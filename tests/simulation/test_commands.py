@@ -109,6 +109,23 @@ def test_walk_with_the_person_keeping_its_place_on_the_belt(
     assert "belt_gain is the tracking person's" in capsys.readouterr().err
 
 
+def test_walk_in_a_device_whose_strap_is_fitted_shorter(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["walk", "--subject", "0", "--minutes", "0.5", "--unpowered", "--json", "--quiet"]
+    assert main([*argv, "--slack-deg", "15"]) == 0
+    short = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    fitted = json.loads(capsys.readouterr().out)
+    assert (short["slack_dorsiflexion_deg"], fitted["slack_dorsiflexion_deg"]) == (15.0, 25.0)
+    # The walker dorsiflexes to 18-19.5 degrees in stance: past a strap slack to 15 the OFF
+    # muscle pulls (brakes the dorsiflexion), inside the fitted one's 25 never.
+    assert short["exo_peak_torque_nm_per_kg"] > 0.02
+    assert fitted["exo_peak_torque_nm_per_kg"] == 0.0
+    assert main([*argv, "--slack-deg", "35"]) == 2
+    assert "slack_dorsiflexion_deg must be in [0, 30]" in capsys.readouterr().err
+    assert main(["walk", "--minutes", "0.1", "--no-exo", "--slack-deg", "15"]) == 2
+    assert "slack_dorsiflexion_deg fits the device's strap: exo is none" in capsys.readouterr().err
+
+
 def test_walk_summary_says_where_the_net_goes(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["walk", "--minutes", "0.1", "--no-exo"]) == 0
     out = capsys.readouterr().out

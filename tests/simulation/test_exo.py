@@ -193,6 +193,38 @@ def test_the_device_is_fitted_to_each_persons_gait() -> None:
     assert fitted.assist_fraction == 0.3
 
 
+def test_a_shorter_strap_pulls_from_a_more_plantarflexed_ankle() -> None:
+    person = subject(0)
+    fit = WalkerConfig().fitted_exo(slack_dorsiflexion_deg=15.0)
+    assert fit.slack_dorsiflexion_deg == 15.0 and fit.sizing_dorsiflexion_deg == 15.0
+    long, short = (Walker(person, exo=c).device for c in (ExoConfig(), fit))
+    # The muscle's free lengths do not depend on its section: the strap is shorter by the
+    # path's lengthening from 15 to 25 degrees (about 10 degrees x 10 cm). The force rule gives
+    # both the same torque at 15 degrees, where the short strap's muscle is stretched further:
+    # a thinner one.
+    lengthening = long.path_length(25.0)[0] - long.path_length(15.0)[0]
+    assert 0.016 < lengthening < 0.018
+    assert long.strap_m - short.strap_m == pytest.approx(lengthening, rel=1e-9)
+    path, arm = long.path_length(15.0)
+    for device in (long, short):
+        torque = arm * device.muscle.tension(600e3, device.contraction(path))
+        assert torque == pytest.approx(0.5 * 1.6 * person.body.mass_kg, rel=1e-9)
+    assert short.muscle.radius_m < 0.8 * long.muscle.radius_m
+    for device, slack in ((long, 25.0), (short, 15.0)):
+        muscle = device.muscle
+        path, _ = device.path_length(slack)
+        assert muscle.tension(150e3, device.contraction(path)) == 0.0
+        path, _ = device.path_length(slack + 0.5)
+        assert muscle.tension(150e3, device.contraction(path)) > 0.0
+    # At ON pressure the long strap's muscle is slack with the ankle at 0 degrees (it goes taut
+    # at about 0.8), the short one's pulls there and until about 9 degrees of plantarflexion.
+    on = 600e3
+    assert long.muscle.tension(on, long.contraction(long.path_length(0.0)[0])) == 0.0
+    assert short.muscle.tension(on, short.contraction(short.path_length(0.0)[0])) > 100.0
+    assert short.muscle.tension(on, short.contraction(short.path_length(-8.0)[0])) > 0.0
+    assert short.muscle.tension(on, short.contraction(short.path_length(-10.0)[0])) == 0.0
+
+
 # Cases that fell (experiments/switch_robustness): subject 6 with the gains shipped before
 # 2026-12-15; subject 5, 4 s after the jump, before the person took back at once the effort the
 # device stopped giving (2026-12-21).

@@ -10,6 +10,7 @@ import pytest
 from bilo.errors import ConfigError, RunError
 from bilo.parameters import END, ONSET
 from sim import landscape
+from sim.exo import ExoConfig
 from sim.landscape import Landscape, LandscapeConfig, Surface, SurfaceConfig
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import subject
@@ -75,6 +76,35 @@ def test_a_settled_walker_walks_on_as_the_landscapes_point(tiny_config, terrain)
 def test_code_key_depends_on_the_config(tiny_config):
     assert landscape.code_key(tiny_config) == landscape.code_key(tiny_config)
     assert landscape.code_key(tiny_config) != landscape.code_key(LandscapeConfig())
+    # The strap's fit shapes the landscape: the person's own (25 degrees for the tracking
+    # person) is a key of its own, apart from the default's None.
+    keys = {landscape.code_key(LandscapeConfig(slack_dorsiflexion_deg=s)) for s in (None, 15, 25)}
+    assert len(keys) == 3
+
+
+def test_config_numbers_are_floats_so_one_setting_has_one_key():
+    given = LandscapeConfig(
+        warmup_s=20, settle_s=60, measure_s=120, belt_gain=1, slack_dorsiflexion_deg=15
+    )
+    floats = ("warmup_s", "settle_s", "measure_s", "belt_gain", "slack_dorsiflexion_deg")
+    assert all(type(getattr(given, name)) is float for name in floats)
+    same = LandscapeConfig(belt_gain=1.0, slack_dorsiflexion_deg=15.0)
+    assert given == same and landscape.code_key(given) == landscape.code_key(same)
+    assert given.exo.slack_dorsiflexion_deg == 15.0 and LandscapeConfig().exo == ExoConfig()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "reason"),
+    [
+        ("slack_dorsiflexion_deg", 31.0, r"slack_dorsiflexion_deg must be in \[0, 30\]"),
+        ("slack_dorsiflexion_deg", "long", "slack_dorsiflexion_deg must be a number"),
+        ("belt_gain", True, "belt_gain must be a number"),
+        ("warmup_s", "1", "warmup_s must be a number"),
+    ],
+)
+def test_bad_numbers_are_refused_by_name(field, value, reason):
+    with pytest.raises(ConfigError, match=reason):
+        LandscapeConfig(**{field: value})
 
 
 def test_a_short_landscape_is_measured_cached_and_reloaded(tiny_config, tmp_path):
