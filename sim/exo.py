@@ -21,7 +21,9 @@ tracking person's gait; `sim.walker.WalkerConfig.fitted_exo` fits each person's)
   ankle at `slack_dorsiflexion_deg` (25 degrees), beyond the walker's largest dorsiflexion in
   steady gait (18-19.5 degrees, `sim.walker.DEVICE_FIT_DEG`), so a quiet device never brakes
   the swing or the stance (the start-up's first push-off can swing the ankle further: the
-  device may pull then);
+  device may pull then). At ON pressure the muscle is then taut only with the ankle
+  dorsiflexed past about 0.8 degrees; a shorter strap (`WalkerConfig.fitted_exo`'s
+  `slack_dorsiflexion_deg`) pulls further into the push-off and brakes the stance when OFF;
 * force: the muscle's section is set so that at the ON pressure, with the ankle at
   `sizing_dorsiflexion_deg` (15 degrees, the walker's peak late-stance dorsiflexion unassisted
   when the device was sized; `sim.walker.DEVICE_FIT_DEG`), its torque is `assist_fraction`
