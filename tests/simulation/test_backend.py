@@ -170,14 +170,21 @@ def test_the_person_option_picks_who_walks_and_whose_landscape(reflex_terrain, m
     assert cheap.subject.truth.p_optimum == reflex_terrain.truth().p_optimum
 
 
-def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(terrain, monkeypatch):
-    asked = []
+@pytest.fixture
+def asked(terrain, monkeypatch):
+    """The landscape configs the sim and surrogate backends ask for, each given `terrain`."""
+    configs = []
 
     def landscape(person, walks):
-        asked.append(walks)
+        configs.append(walks)
         return terrain
 
     monkeypatch.setattr(sim_backend, "landscape_of", landscape)
+    monkeypatch.setattr(surrogate, "landscape_of", landscape)
+    return configs
+
+
+def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(asked):
     backend = sim_backend.create(BackendRequest(subject=0, options={"belt_gain": 1}))
     # One landscape for 1 and 1.0: the gain is a float in its key.
     assert asked[0] == LandscapeConfig(belt_gain=1.0) and type(asked[0].belt_gain) is float
@@ -195,19 +202,11 @@ def test_the_belt_gain_option_puts_a_place_keeping_person_in_the_loop(terrain, m
             sim_backend.create(BackendRequest(subject=0, options={"belt_gain": bad}))
     with pytest.raises(ConfigError, match="belt_gain is the tracking person's"):
         sim_backend.create(BackendRequest(subject=0, options={"person": "reflex", "belt_gain": 1}))
-    monkeypatch.setattr(surrogate, "landscape_of", landscape)
     surrogate.create(BackendRequest(subject=0, options={"belt_gain": 0.5}))
     assert asked[-1].belt_gain == 0.5
 
 
-def test_the_strap_option_fits_the_device_in_the_loop_and_its_landscape(terrain, monkeypatch):
-    asked = []
-
-    def landscape(person, walks):
-        asked.append(walks)
-        return terrain
-
-    monkeypatch.setattr(sim_backend, "landscape_of", landscape)
+def test_the_strap_option_fits_the_device_in_the_loop_and_its_landscape(asked):
     options = {"belt_gain": 1, "slack_dorsiflexion_deg": 15}
     backend = sim_backend.create(BackendRequest(subject=0, options=options))
     assert asked == [LandscapeConfig(belt_gain=1.0, slack_dorsiflexion_deg=15.0)]
@@ -222,7 +221,6 @@ def test_the_strap_option_fits_the_device_in_the_loop_and_its_landscape(terrain,
     for bad in (-1.0, 31, "short"):
         with pytest.raises(ConfigError, match="slack_dorsiflexion_deg must be"):
             sim_backend.create(BackendRequest(subject=0, options={"slack_dorsiflexion_deg": bad}))
-    monkeypatch.setattr(surrogate, "landscape_of", landscape)
     surrogate.create(BackendRequest(subject=0, options={"slack_dorsiflexion_deg": 20}))
     assert asked[-1].slack_dorsiflexion_deg == 20.0
 
