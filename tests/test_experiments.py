@@ -76,6 +76,16 @@ def test_switch_robustness_keeping_its_place_on_the_belt(tmp_path: Path) -> None
     assert "belt_gain is the tracking person's" in refused
 
 
+def test_switch_robustness_in_a_device_with_a_shorter_strap(tmp_path: Path) -> None:
+    rows = tmp_path / "switch.jsonl"
+    args = ["--subjects", "0", "--holds", "1", "--after", "1", "--slack-deg", "15"]
+    out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
+    assert "(strap slack to 15 degrees), onset 0.13 -> 0.58: 0 of 1 fell" in out
+    assert json.loads(rows.read_text())["slack_dorsiflexion_deg"] == 15.0
+    refused = _refused("switch_robustness/run.py", "--slack-deg", "31")
+    assert "slack_dorsiflexion_deg must be in [0, 30]" in refused
+
+
 def test_push_recovery_with_frontier_factors(tmp_path: Path) -> None:
     found = tmp_path / "frontier.json"
     found.write_text(json.dumps({"log_factors": {"torso_kd": math.log(1.25)}}))

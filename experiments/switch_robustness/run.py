@@ -12,7 +12,9 @@ FILE` with each subject's gains times the factors of a `../gait_search/frontier.
 (`sim.calibration.scaled_gains`), before any `--gain`. `--at-heel-strike`: each leg takes the new
 onset at its next heel strike, as the sim backend gives its settings, instead of at the next
 control tick. `--belt-gain G`: the tracking person keeps its place on the treadmill's belt
-(`sim.walker.WalkerConfig.belt_gain`). Writes one JSON line per walk and prints a Markdown
+(`sim.walker.WalkerConfig.belt_gain`). `--slack-deg D`: the device's strap fitted so that its
+muscle is slack at OFF pressure only up to D degrees of dorsiflexion
+(`sim.walker.WalkerConfig.fitted_exo`). Writes one JSON line per walk and prints a Markdown
 table (subjects, first and new onsets by hold times):
 
     python experiments/switch_robustness/run.py --person tracking \\
@@ -29,7 +31,7 @@ from typing import Any
 from bilo.errors import ConfigError
 from bilo.records import collect
 from sim import calibration
-from sim.commands import add_belt_gain, walker_config_of
+from sim.commands import add_belt_gain, add_strap_slack, walker_config_of
 from sim.person import TrackingGains
 from sim.subjects import subject
 from sim.walk import switch
@@ -41,7 +43,8 @@ class Jump:
     """One walk: `hold` seconds at onset `first`, then `after` seconds at `second` (taken at
     each leg's heel strike if `at_heel_strike`); the subject's own gains scaled by the log
     factors (`sim.calibration.scaled_gains`), then fields replaced by `changes`; the person
-    keeping its place on the belt with `belt_gain`."""
+    keeping its place on the belt with `belt_gain`, in the device whose strap is slack up to
+    `slack_deg` (None: the person's fit)."""
 
     person: str
     number: int
@@ -53,6 +56,7 @@ class Jump:
     changes: dict[str, float]
     at_heel_strike: bool
     belt_gain: float = 0.0
+    slack_deg: float | None = None
 
 
 def jump(job: Jump) -> dict[str, Any]:
@@ -61,7 +65,8 @@ def jump(job: Jump) -> dict[str, Any]:
     if job.changes or job.log_factors:
         gains = replace(calibration.scaled_gains(job.number, job.log_factors), **job.changes)
     config = WalkerConfig(person=job.person, belt_gain=job.belt_gain)
-    walker = Walker(subject(job.number), config, gains=gains, exo=config.fitted_exo())
+    exo = config.fitted_exo(slack_dorsiflexion_deg=job.slack_deg)
+    walker = Walker(subject(job.number), config, gains=gains, exo=exo)
     outcome = switch(
         walker, job.first, job.hold, job.second, job.after, at_heel_strike=job.at_heel_strike
     )
@@ -73,6 +78,7 @@ def jump(job: Jump) -> dict[str, Any]:
         "hold_s": job.hold,
         "at_heel_strike": job.at_heel_strike,
         "belt_gain": job.belt_gain,
+        "slack_dorsiflexion_deg": exo.slack_dorsiflexion_deg,
         "fell_before_jump": outcome.fell_before,
         "fell": outcome.fell,
         "fell_s_after_jump": outcome.fell_s_after,
@@ -138,6 +144,7 @@ def main() -> None:
         help="each leg takes the new onset at its next heel strike (the sim backend's way)",
     )
     add_belt_gain(parser)
+    add_strap_slack(parser)
     parser.add_argument(
         "--gain",
         action="append",
@@ -161,7 +168,12 @@ def main() -> None:
         parser.error(
             "--gain and --factors change the tracking person's gains; the person is " + args.person
         )
-    walker_config_of(parser, args.person, args.belt_gain)
+    try:
+        walker_config_of(parser, args.person, args.belt_gain).fitted_exo(
+            slack_dorsiflexion_deg=args.slack_deg
+        )
+    except ConfigError as exc:
+        parser.error(str(exc))
     jobs = [
         Jump(
             args.person,
@@ -174,6 +186,7 @@ def main() -> None:
             changes,
             args.at_heel_strike,
             args.belt_gain,
+            args.slack_deg,
         )
         for n in args.subjects
         for first in args.firsts
@@ -192,6 +205,7 @@ def main() -> None:
         + args.gain
         + (["at heel strike"] if args.at_heel_strike else [])
         + ([f"keeping its place on the belt (gain {args.belt_gain:g})"] if args.belt_gain else [])
+        + ([f"strap slack to {args.slack_deg:g} degrees"] if args.slack_deg is not None else [])
     )
     changed = f" ({changed})" if changed else ""
     print(
