@@ -259,6 +259,26 @@ def test_force_cost_with_the_person_keeping_its_place_on_the_belt(tmp_path: Path
     assert "slack_dorsiflexion_deg must be in [0, 30]" in refused
 
 
+def test_force_cost_with_the_strap_fitted_shorter(tmp_path: Path) -> None:
+    rows = tmp_path / "short.jsonl"
+    onsets = ["0.13", "0.23", "0.33", "0.43", "0.58"]
+    args = ["--subjects", "0", "--onsets", *onsets, "--belt-gain", "1", "--slack-deg", "15"]
+    out = _run("landscapes/force_cost.py", *args, "--workers", "2", "--out", str(rows))
+    assert "belt gain 1, strap slack to 15 degrees\n" in out
+    walks = {r["p"]: r for r in map(json.loads, rows.read_text().splitlines())}
+    assert all(walks[p]["slack_dorsiflexion_deg"] == 15.0 for p in walks)
+    # Held on the belt in the fitted device, subject 0's least cost of these onsets is 8% below
+    # the idle device's, and 0.13 costs more than the idle device (`belt.jsonl`,
+    # `experiments/landscapes/README.md`); with the strap 10 degrees shorter the muscle pulls
+    # further into the push-off: the least cost inside the range is more than 10% below the
+    # idle device's (which brakes a little more), and every onset up to 0.43 saves.
+    net = {p: walks[p]["net_w_per_kg"] for p in walks}
+    least = min(net, key=lambda p: net[p])
+    assert least in (0.23, 0.33, 0.43)
+    assert net[least] < 0.9 * net[None]
+    assert all(net[p] < net[None] for p in (0.13, 0.23, 0.33, 0.43))
+
+
 def _refused(script: str, *args: str) -> str:
     """A script's refusal: exit 2 and its reason on stderr."""
     done = _call(script, *args)
