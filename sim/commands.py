@@ -43,14 +43,20 @@ def add_strap_slack(parser: argparse.ArgumentParser) -> None:
 
 
 def walker_config_of(
-    parser: argparse.ArgumentParser, person: PersonKind, belt_gain: float
+    parser: argparse.ArgumentParser,
+    person: PersonKind,
+    belt_gain: float,
+    slack_deg: float | None = None,
 ) -> WalkerConfig:
-    """The walker's config from a script's options, or the parser's exit 2 with the config's
-    reason, before any walk starts in a worker."""
+    """The walker's config from a script's options, its device's fit (`slack_deg`,
+    `WalkerConfig.fitted_exo`) checked too, or the parser's exit 2 with the config's reason,
+    before any walk starts in a worker."""
     try:
-        return WalkerConfig(person=person, belt_gain=belt_gain)
+        config = WalkerConfig(person=person, belt_gain=belt_gain)
+        config.fitted_exo(slack_dorsiflexion_deg=slack_deg)
     except ConfigError as exc:
         parser.error(str(exc))
+    return config
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -47,9 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from bilo.errors import ConfigError
 from bilo.records import collect, read_records
-from sim.commands import add_belt_gain, add_strap_slack
+from sim.commands import add_belt_gain, add_strap_slack, walker_config_of
 from sim.landscape import Fell, LandscapeConfig, settled
 from sim.person import TrackingPerson
 from sim.smoothing import SmoothCost
@@ -179,10 +178,7 @@ def main() -> None:
     if args.table is not None:
         rows = list(read_records(args.table))
     else:
-        try:
-            LandscapeConfig(belt_gain=args.belt_gain, slack_dorsiflexion_deg=args.slack_deg)
-        except ConfigError as exc:
-            parser.error(str(exc))
+        walker_config_of(parser, LandscapeConfig.person, args.belt_gain, args.slack_deg)
         jobs = [
             (n, p, args.belt_gain, args.slack_deg) for n in args.subjects for p in [None, *onsets]
         ]

@@ -168,12 +168,7 @@ def main() -> None:
         parser.error(
             "--gain and --factors change the tracking person's gains; the person is " + args.person
         )
-    try:
-        walker_config_of(parser, args.person, args.belt_gain).fitted_exo(
-            slack_dorsiflexion_deg=args.slack_deg
-        )
-    except ConfigError as exc:
-        parser.error(str(exc))
+    walker_config_of(parser, args.person, args.belt_gain, args.slack_deg)
     jobs = [
         Jump(
             args.person,
