@@ -66,24 +66,40 @@ def test_switch_robustness(tmp_path: Path) -> None:
     assert len(rows.read_text().splitlines()) == 2
 
 
-def test_switch_robustness_keeping_its_place_on_the_belt(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("option", "said", "field", "refused_with", "reason"),
+    [
+        (
+            ["--belt-gain", "1"],
+            "(keeping its place on the belt (gain 1))",
+            ("belt_gain", 1.0),
+            ["--person", "reflex", "--belt-gain", "1"],
+            "belt_gain is the tracking person's",
+        ),
+        (
+            ["--slack-deg", "15"],
+            "(strap slack to 15 degrees)",
+            ("slack_dorsiflexion_deg", 15.0),
+            ["--slack-deg", "31"],
+            "slack_dorsiflexion_deg must be in [0, 30]",
+        ),
+    ],
+    ids=["belt", "strap"],
+)
+def test_switch_robustness_with_the_walker_options(
+    tmp_path: Path,
+    option: list[str],
+    said: str,
+    field: tuple[str, float],
+    refused_with: list[str],
+    reason: str,
+) -> None:
     rows = tmp_path / "switch.jsonl"
-    args = ["--subjects", "0", "--holds", "1", "--after", "1", "--belt-gain", "1"]
+    args = ["--subjects", "0", "--holds", "1", "--after", "1", *option]
     out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
-    assert "(keeping its place on the belt (gain 1)), onset 0.13 -> 0.58: 0 of 1 fell" in out
-    assert json.loads(rows.read_text())["belt_gain"] == 1.0
-    refused = _refused("switch_robustness/run.py", "--person", "reflex", "--belt-gain", "1")
-    assert "belt_gain is the tracking person's" in refused
-
-
-def test_switch_robustness_in_a_device_with_a_shorter_strap(tmp_path: Path) -> None:
-    rows = tmp_path / "switch.jsonl"
-    args = ["--subjects", "0", "--holds", "1", "--after", "1", "--slack-deg", "15"]
-    out = _run("switch_robustness/run.py", *args, "--workers", "1", "--out", str(rows))
-    assert "(strap slack to 15 degrees), onset 0.13 -> 0.58: 0 of 1 fell" in out
-    assert json.loads(rows.read_text())["slack_dorsiflexion_deg"] == 15.0
-    refused = _refused("switch_robustness/run.py", "--slack-deg", "31")
-    assert "slack_dorsiflexion_deg must be in [0, 30]" in refused
+    assert f"{said}, onset 0.13 -> 0.58: 0 of 1 fell" in out
+    assert json.loads(rows.read_text())[field[0]] == field[1]
+    assert reason in _refused("switch_robustness/run.py", *refused_with)
 
 
 def test_push_recovery_with_frontier_factors(tmp_path: Path) -> None:
