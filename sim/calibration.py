@@ -10,7 +10,8 @@ subject then walks with the calibrated gains (`gains_for`, called by `sim.walker
    0-15), if it was computed under the present key;
 2. else one cached by ``bilo calibrate`` under ``<cache>/calibrations/<key>/``
    (`sim.provenance.default_cache_dir`);
-3. else the shared gains.
+3. else the shared gains (with a `StaleCalibrationWarning` where a shipped calibration exists
+   under another key: a physics source was edited and the files are not re-keyed yet).
 
 The key (`key`) is the physics digest (`sim.provenance.physics_digest`) and the search's own code
 (`sim.provenance.code_text`: its comments and docstrings left out), so that a calibration found for
@@ -22,6 +23,7 @@ calibrated again. A landscape's key includes the gains its subject walks with
 import hashlib
 import json
 import math
+import warnings
 from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
@@ -125,10 +127,30 @@ def store(calibration: Calibration, cache_dir: Path | None = None) -> Path:
     return path
 
 
+class StaleCalibrationWarning(UserWarning):
+    """A subject's shipped calibration was computed under other code: it walks the shared gains."""
+
+
 def gains_for(subject: int, cache_dir: Path | None = None) -> TrackingGains:
-    """The gains subject `subject` walks with: its calibration's, else the shared ones."""
+    """The gains subject `subject` walks with: its calibration's, else the shared ones, with a
+    `StaleCalibrationWarning` where a shipped calibration is only stale (an edit of a physics
+    source does that until the files are re-keyed: the walks then differ from the shipped
+    landscapes' without an error)."""
     found = find(subject, cache_dir)
-    return found.gains if found is not None else TrackingGains()
+    if found is not None:
+        return found.gains
+    entry = resources.files("sim") / SHIPPED / file_name(subject)
+    if entry.is_file():
+        # Python's warning filter shows each subject's message once per process, not per walker.
+        warnings.warn(
+            f"subject {subject}'s shipped calibration was computed under key "
+            f"{json.loads(entry.read_text()).get('key')}, not the present code's {key()}: it "
+            "walks the shared gains until re-keyed (experiments/landscapes/rekey.py) or "
+            "calibrated again",
+            StaleCalibrationWarning,
+            stacklevel=2,
+        )
+    return TrackingGains()
 
 
 def scaled_gains(

@@ -2,6 +2,7 @@
 
 import json
 import math
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -109,6 +110,22 @@ def test_a_walker_walks_with_its_subjects_calibration(tmp_path: Path) -> None:
     assert calibration.gains_for(UNCALIBRATED, tmp_path) == gains
     calibration.store(replace(cached, key="0" * 16), tmp_path)
     assert calibration.find(UNCALIBRATED, tmp_path) == cached
+
+
+def test_a_stale_shipped_calibration_walks_the_shared_gains_with_a_warning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert calibration.gains_for(3, tmp_path) == calibration.shipped(3).gains
+        assert calibration.gains_for(UNCALIBRATED, tmp_path) == TrackingGains()
+    # As after an edit of a physics source, before the files are re-keyed.
+    monkeypatch.setattr(calibration, "key", lambda: "0" * 16)
+    with pytest.warns(calibration.StaleCalibrationWarning, match="subject 3's shipped calibration"):
+        assert calibration.gains_for(3, tmp_path) == TrackingGains()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert calibration.gains_for(UNCALIBRATED, tmp_path) == TrackingGains()
 
 
 def test_a_calibrated_subjects_landscape_key_holds_its_gains() -> None:
