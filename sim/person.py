@@ -126,9 +126,15 @@ MAX_ACTIVATION_S = 0.2
 # The largest place-keeping gain accepted (`TrackingPerson`'s `belt_gain`), of the push-off per
 # metre behind: at 5 a person 0.1 m behind pushes half as hard again.
 MAX_BELT_GAIN = 5.0
-# The place-keeping term's bound, of the push-off: a person knocked far back or forward (a
-# stumble, a fall's start) pushes at most this much harder or softer, instead of winding up.
+# The place-keeping term's bound, of the push-off: a person knocked far back (a stumble, a
+# fall's start) pushes at most this much harder, instead of winding up.
 BELT_PUSH_LIMIT = 0.5
+# Its bound ahead of the place, of the push-off: a person pushed ahead by the device eases off
+# by at most this much. Its push-off also carries its balance: eased by up to half (the bound
+# behind), the person run 0.4 m ahead by the stronger assistance throttled its push to 0.24-0.28
+# and, when the help went, 16 of 24 such walks fell; eased by at most a quarter, 4 of 24, the
+# landscapes unchanged (2026-12-25, `experiments/switch_robustness/README.md`).
+BELT_EASE_LIMIT = 0.25
 
 
 class Person(Protocol):
@@ -544,14 +550,15 @@ class TrackingPerson:
         """The push-off feedforward's factor on the normative moment at `time`:
 
             push_off * (1 + speed_push_gain * (v_target - v) + startup_push * max(1 - t / T, 0)
-                        + clip(belt_gain * d, -L, L))
+                        + clip(belt_gain * d, -E, L))
 
         with v the stride-averaged speed, t the time since `reset`, T = `STARTUP_S`, d the
-        distance behind the person's place on the belt (`behind_m`) and L = `BELT_PUSH_LIMIT`.
+        distance behind the person's place on the belt (`behind_m`, negative ahead of it),
+        L = `BELT_PUSH_LIMIT` and E = `BELT_EASE_LIMIT`.
         """
         g = self.gains
         startup = g.startup_push * max(1.0 - (time - self._start) / STARTUP_S, 0.0)
-        belt = min(max(self.belt_gain * self._behind, -BELT_PUSH_LIMIT), BELT_PUSH_LIMIT)
+        belt = min(max(self.belt_gain * self._behind, -BELT_EASE_LIMIT), BELT_PUSH_LIMIT)
         speed = g.speed_push_gain * (self.target_speed - self._speed)
         return g.push_off * (1.0 + speed + startup + belt)
 

@@ -9,7 +9,6 @@ from sim.forceplate import GaitEvent
 from sim.landscape import LandscapeConfig
 from sim.person import (
     ANKLE,
-    BELT_PUSH_LIMIT,
     CONTRA_HEEL_STRIKE,
     DEG,
     FOOT,
@@ -243,11 +242,11 @@ def test_keeping_a_place_on_the_belt_pushes_harder_the_further_behind() -> None:
     assert person.push_scale(at) == pytest.approx(0.6 * 1.2)
     person._behind = -0.1
     assert person.push_scale(at) == pytest.approx(0.6 * 0.8)
-    # Knocked far back or forward, bounded, instead of winding up.
+    # Knocked far back, bounded, instead of winding up; pushed far ahead, eased by less.
     person._behind = 10.0
-    assert person.push_scale(at) == pytest.approx(0.6 * (1 + BELT_PUSH_LIMIT))
+    assert person.push_scale(at) == pytest.approx(0.6 * 1.5)
     person._behind = -10.0
-    assert person.push_scale(at) == pytest.approx(0.6 * (1 - BELT_PUSH_LIMIT))
+    assert person.push_scale(at) == pytest.approx(0.6 * 0.75)
 
 
 def test_the_distance_behind_the_belt_is_counted_from_the_end_of_the_start_up() -> None:
