@@ -4,6 +4,7 @@ Their full runs are by hand (their READMEs); these only catch a script that no l
 with the package, such as a renamed function or key.
 """
 
+import importlib.util
 import json
 import math
 import subprocess
@@ -191,6 +192,37 @@ def test_validation_study(tmp_path: Path) -> None:
     args = ["--backend", "analytic", "--subjects", "2", "--minutes", "5"]
     out = _run("validation_study/run.py", *args, "--out", str(tmp_path / "study"))
     assert "koller" in out and "| 1 |" in out
+
+
+def test_validation_study_shows_the_run_of_a_subject_whose_sscm_day_failed() -> None:
+    spec = importlib.util.spec_from_file_location(
+        "validation_study_run", ROOT / "experiments" / "validation_study" / "run.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run = {
+        "subject": 4,
+        "tau_true_s": 51.6,
+        "p_optimum": 0.292,
+        "p_start": 0.499,
+        "p_final": 0.307,
+        "steps": 2,
+        "p_error": 0.015,
+        "reduction_final_pct": 12.1,
+        "reduction_optimal_pct": 12.9,
+    }
+    day = {"tau_sscm_s": 53.3, "p_optimum_sscm_day": 0.331, "p_error_sscm": 0.024}
+    rows = module.per_subject(
+        {"per_run": [run, {**run, **day, "subject": 5}, {"subject": 6, "failed": "fell"}]}
+    ).splitlines()
+    assert rows[2] == (
+        "| 4 | 51.6 | day failed | - | 0.292 | 0.499 | 0.307 | 2 | 0.015 | - | 12.1 / 12.9 |"
+    )
+    assert rows[3] == (
+        "| 5 | 51.6 | 53.3 | 0.331 | 0.292 | 0.499 | 0.307 | 2 | 0.015 | 0.024 | 12.1 / 12.9 |"
+    )
+    assert rows[4] == "| 6 | failed: fell |"
 
 
 def test_optimizer_comparison(tmp_path: Path) -> None:

@@ -24,13 +24,18 @@ def per_subject(study: dict) -> str:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in study["per_run"]:
-        if "failed" in r or "tau_sscm_s" not in r:
-            lines.append(f"| {r['subject']} | failed: {r.get('failed', 'its SSCM day failed')} |")
+        if "failed" in r:
+            lines.append(f"| {r['subject']} | failed: {r['failed']} |")
             continue
+        # A failed SSCM day leaves its cells empty; the run went on with the subject's own tau.
+        day = "tau_sscm_s" in r
+        tau = f"{r['tau_sscm_s']:.1f}" if day else "day failed"
+        optimum = f"{r['p_optimum_sscm_day']:.3f}" if day else "-"
+        error = f"{r['p_error_sscm']:.3f}" if day else "-"
         lines.append(
-            f"| {r['subject']} | {r['tau_true_s']:.1f} | {r['tau_sscm_s']:.1f} | "
-            f"{r['p_optimum_sscm_day']:.3f} | {r['p_optimum']:.3f} | {r['p_start']:.3f} | "
-            f"{r['p_final']:.3f} | {r['steps']} | {r['p_error']:.3f} | {r['p_error_sscm']:.3f} | "
+            f"| {r['subject']} | {r['tau_true_s']:.1f} | {tau} | {optimum} | "
+            f"{r['p_optimum']:.3f} | {r['p_start']:.3f} | {r['p_final']:.3f} | {r['steps']} | "
+            f"{r['p_error']:.3f} | {error} | "
             f"{r['reduction_final_pct']:.1f} / {r['reduction_optimal_pct']:.1f} |"
         )
     return "\n".join(lines)
