@@ -330,13 +330,31 @@ def code_key(config: Config, subject: int | None = None) -> str:
     return digest.hexdigest()[:16]
 
 
+# The walker's options a landscape's file name carries where they differ from the default's, and
+# the tag each is written with (`file_name`).
+WALKER_TAGS = (
+    ("activation_s", "activation"),
+    ("belt_gain", "belt"),
+    ("slack_dorsiflexion_deg", "slack"),
+)
+
+
 def file_name(subject: int, config: Config) -> str:
     """The file a subject's landscape of this kind is shipped and cached as: ``subject-N`` and
-    ``surface-N`` for the default person, prefixed by the person's name for another."""
+    ``surface-N`` for the default walker, prefixed by the person's name for another person and
+    by each walker option that differs from the default (`WALKER_TAGS`; ``belt1-slack15-subject-N``
+    for `belt_gain` 1 and `slack_dorsiflexion_deg` 15). Every file of one kind then starts with
+    its kind's prefix and no other kind's does, so one pattern finds a kind's files."""
     kind = "surface" if isinstance(config, SurfaceConfig) else "subject"
     walks = config.walks if isinstance(config, SurfaceConfig) else config
-    person = "" if walks.person == LandscapeConfig.person else f"{walks.person}-"
-    return f"{person}{kind}-{subject:04d}.json"
+    default = LandscapeConfig()
+    tags = [] if walks.person == default.person else [walks.person]
+    tags += [
+        f"{tag}{getattr(walks, name):g}"
+        for name, tag in WALKER_TAGS
+        if getattr(walks, name) != getattr(default, name)
+    ]
+    return "".join(f"{tag}-" for tag in tags) + f"{kind}-{subject:04d}.json"
 
 
 def _parse(data: dict[str, Any], config: Config) -> Measured:
