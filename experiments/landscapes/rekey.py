@@ -34,6 +34,11 @@ shipped search settings, one worker each, several minutes) and needs the two ide
 In the first mode, subjects walking with gains of their own (`sim.calibration`) are left to
 ``ship.py --only``: their key holds their gains, and the subjects checked here must not be among
 them.
+
+Either mode re-keys the default walker's files of each person only. The files of a walker with
+other options (held on the belt, its device fitted otherwise: ``belt1-slack15-subject-N``,
+`sim.landscape.file_name`) walk other physics than the subjects measured here, so they are named
+and left to ``ship.py`` (whose docstring has their command; minutes, not an hour).
 """
 
 import argparse
@@ -288,8 +293,24 @@ def main() -> int:
     if args.calibration is not None and args.against is None:
         parser.error("--calibration needs --against")
     if args.against is not None:
-        return against_revision(args.against, args.persons, args.subjects, args.calibration)
-    return against_shipped(args.persons, args.subjects)
+        done = against_revision(args.against, args.persons, args.subjects, args.calibration)
+    else:
+        done = against_shipped(args.persons, args.subjects)
+    if done == 0:
+        _name_the_walker_variants(args.persons)
+    return done
+
+
+def _name_the_walker_variants(persons: list[str]) -> None:
+    """Say which shipped files this script left alone: those of no default walker's kind."""
+    ours = {path for config in _configs(persons) for path in shipped_files(config)}
+    left = sorted(path.name for path in PACKAGE_DIR.glob("*.json") if path not in ours)
+    if left:
+        print(
+            f"{len(left)} files of other walkers or persons not re-keyed, for ship.py: "
+            f"{left[0]} ... {left[-1]}",
+            file=sys.stderr,
+        )
 
 
 if __name__ == "__main__":

@@ -6,10 +6,14 @@ Run after any change to the physics (tests/simulation/test_landscape.py says whe
     python experiments/landscapes/ship.py --subjects 8 --surfaces 0 --table
     python experiments/landscapes/ship.py --person reflex --subjects 16 --surfaces 16  # reflex-*
     python experiments/landscapes/ship.py --only 2 6      # just these subjects' two files
+    python experiments/landscapes/ship.py --belt-gain 1 --slack-deg 15 --subjects 16 \
+        --surfaces 0                                      # belt1-slack15-subject-*
 
 `--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
-(onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`); `--table`
-prints the Markdown tables (README.md here holds the last ones).
+(onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`);
+`--belt-gain` and `--slack-deg` a walker held on the belt and a device fitted otherwise (files
+named by `landscape.file_name`, beside the default walker's: `rekey.py` leaves them to this
+script); `--table` prints the Markdown tables (README.md here holds the last ones).
 """
 
 import argparse
@@ -21,15 +25,15 @@ import numpy as np
 
 from bilo import records
 from sim import landscape
+from sim.commands import add_belt_gain, add_strap_slack, walker_config_of
 from sim.landscape import Config, Landscape, LandscapeConfig, Measured, Surface, SurfaceConfig
 from sim.subjects import subject
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2] / "sim" / landscape.SHIPPED
 
 
-def measure(job: tuple[int, bool, str]) -> Measured:
-    number, surface, person = job
-    walks = LandscapeConfig(person=person)
+def measure(job: tuple[int, bool, LandscapeConfig]) -> Measured:
+    number, surface, walks = job
     if surface:
         return landscape.load_surface(subject(number), SurfaceConfig(walks=walks))
     return landscape.load(subject(number), walks)
@@ -100,14 +104,20 @@ def main() -> None:
         help="measure these subjects' landscapes and surfaces and replace only their files "
         "(e.g. after they were calibrated anew, `../calibration/`)",
     )
+    add_belt_gain(parser)
+    add_strap_slack(parser)
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
+    walker_config_of(parser, args.person, args.belt_gain, args.slack_deg)
+    walks = LandscapeConfig(
+        person=args.person, belt_gain=args.belt_gain, slack_dorsiflexion_deg=args.slack_deg
+    )
     if args.only:
-        jobs = [(n, surface, args.person) for n in args.only for surface in (True, False)]
+        jobs = [(n, surface, walks) for n in args.only for surface in (True, False)]
     else:
         # Interleaved, so that a stopped run has left both kinds cached for the first subjects.
         jobs = [
-            (n, surface, args.person)
+            (n, surface, walks)
             for n in range(max(args.subjects, args.surfaces))
             for surface, count in ((True, args.surfaces), (False, args.subjects))
             if n < count
@@ -117,7 +127,6 @@ def main() -> None:
     landscapes = [f for f in found if isinstance(f, Landscape)]
     surfaces = [f for f in found if isinstance(f, Surface)]
     PACKAGE_DIR.mkdir(exist_ok=True)
-    walks = LandscapeConfig(person=args.person)
     ship(landscapes, walks, replace_all=not args.only)
     ship(surfaces, SurfaceConfig(walks=walks), replace_all=not args.only)
     if args.table:

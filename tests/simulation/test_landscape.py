@@ -3,6 +3,7 @@
 import json
 import math
 from dataclasses import replace
+from fnmatch import fnmatch
 
 import numpy as np
 import pytest
@@ -17,6 +18,9 @@ from sim.subjects import subject
 
 SHIPPED_SUBJECTS = range(50)
 SHIPPED_REFLEX_SUBJECTS = range(16)
+# Held on the belt in the shorter strap's device (`experiments/landscapes/README.md`).
+BELT_SLACK15 = LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15)
+SHIPPED_BELT_SLACK15_SUBJECTS = range(16)
 
 
 def test_grid_covers_the_mapped_range(tiny_config):
@@ -163,8 +167,9 @@ REFLEX = LandscapeConfig(person="reflex")
         (SurfaceConfig(), SHIPPED_SUBJECTS),
         (REFLEX, SHIPPED_REFLEX_SUBJECTS),
         (SurfaceConfig(walks=REFLEX), SHIPPED_REFLEX_SUBJECTS),
+        (BELT_SLACK15, SHIPPED_BELT_SLACK15_SUBJECTS),
     ],
-    ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D"],
+    ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D", "belt, slack 15 1-D"],
 )
 def test_shipped_landscapes_are_current(config, subjects):
     """The package's landscapes and surfaces were computed by the present physics (else CI
@@ -174,8 +179,24 @@ def test_shipped_landscapes_are_current(config, subjects):
     ]
     assert not stale, (
         f"shipped {type(config).__name__} of subjects {stale} are missing or stale: "
-        "run python experiments/landscapes/ship.py"
+        "run python experiments/landscapes/ship.py (its docstring has each kind's command)"
     )
+
+
+def test_a_walker_option_off_its_default_names_the_file_and_no_other_kind_matches_it():
+    assert landscape.file_name(3, BELT_SLACK15) == "belt1-slack15-subject-0003.json"
+    walks = LandscapeConfig(activation_s=0.02, slack_dorsiflexion_deg=17.5)
+    assert landscape.file_name(12, SurfaceConfig(walks=walks)) == (
+        "activation0.02-slack17.5-surface-0012.json"
+    )
+    # Each kind's files are found by the pattern of its own names (ship.py, rekey.py).
+    names = [
+        landscape.file_name(3, config)
+        for config in (LandscapeConfig(), REFLEX, BELT_SLACK15, LandscapeConfig(belt_gain=1))
+    ]
+    patterns = [name.replace("0003", "*") for name in names]
+    matches = [[fnmatch(name, pattern) for name in names] for pattern in patterns]
+    assert matches == [[i == j for j in range(4)] for i in range(4)]
 
 
 def test_a_surface_walks_where_the_valve_opens_and_is_unpowered_elsewhere(surface, terrain):

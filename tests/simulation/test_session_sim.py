@@ -64,6 +64,39 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
     assert np.all((ended < began) | (ended <= WITHIN))
 
 
+@pytest.mark.slow
+def test_surrogate_study_steps_toward_the_optimum_where_the_landscapes_are_deep(tmp_path):
+    """The seeded regression of convergence where the seed's optimizer moves: the shipped
+    landscapes of the person held on the belt in the shorter strap's device (10-14% deep, every
+    optimum inside the range; `experiments/validation_study/README.md`)."""
+    runs = []
+    for seed in range(3):
+        study = run_study(
+            StudySpec(
+                backend="surrogate",
+                subjects=16,
+                minutes=50.0,
+                seed=seed,
+                out_dir=tmp_path / f"seed{seed}",
+                sscm=False,
+                backend_options={"belt_gain": 1, "slack_dorsiflexion_deg": 15},
+            )
+        )
+        runs += study["per_run"]
+    errors = np.array([r["p_error"] for r in runs])
+    starts = np.array([abs(r["p_start"] - r["p_optimum"]) for r in runs])
+    assert len(runs) == 48 and max(r["p_optimum"] for r in runs) < 0.45
+    assert errors.mean() <= DEEP_ERROR_BOUND < starts.mean()
+    stepped = [r for r in runs if r["steps"] > 0]
+    assert len(stepped) >= DEEP_MIN_STEPPED
+    # The seed's behaviour: a run that steps goes toward its optimum (past it, on the steep
+    # rise above 0.41, as often as not), unless it started within WITHIN of it, where the
+    # measured gradient is mostly noise.
+    for r in stepped:
+        toward = (r["p_final"] - r["p_start"]) * (r["p_optimum"] - r["p_start"]) > 0
+        assert toward or abs(r["p_start"] - r["p_optimum"]) <= WITHIN, r["subject"]
+
+
 # Recorded on the landscapes of the least-effort calibrations (2026-12-25, sim/calibrate.py;
 # subjects 0-15), the breath noise at each subject's SNR of a person's gross cost
 # (sim.backend.breathing_of): the seed's optimizer ended 0.189 from the optima on average
@@ -77,3 +110,11 @@ def test_surrogate_study_converges_as_recorded(tmp_path):
 SURROGATE_ERROR_BOUND = 0.22
 WITHIN = 0.05
 SURROGATE_MIN_STEPPED = 2
+# Recorded on the belt-held, shorter-strap landscapes (2026-12-25, sim.person.BELT_EASE_LIMIT;
+# optima 0.284-0.409): the runs ended 0.056 from the optima on average (standard error 0.006)
+# from starts 0.073 away; 22 of 48 stepped, 15 ending nearer. Every one of the 22 moved toward
+# its optimum but one, subject 0 on seed 2, which started 0.018 from it; six started above 0.41
+# and stepped past their optimum by more than they had started from it. The error bound leaves
+# about two standard errors of margin; the step count a third of the 22.
+DEEP_ERROR_BOUND = 0.068
+DEEP_MIN_STEPPED = 15
