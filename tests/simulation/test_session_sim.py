@@ -33,42 +33,8 @@ def test_a_short_sim_run_end_to_end(tmp_path, capsys):
     assert summary["realtime_factor"] > 10
 
 
-@pytest.mark.slow
-def test_surrogate_study_converges_as_recorded(tmp_path):
-    """The seeded regression of convergence on the simulated subjects' landscapes."""
-    errors, starts, stepped = [], [], []
-    for seed in range(3):
-        study = run_study(
-            StudySpec(
-                backend="surrogate",
-                subjects=16,
-                minutes=50.0,
-                seed=seed,
-                out_dir=tmp_path / f"seed{seed}",
-                sscm=False,
-            )
-        )
-        errors += [r["p_error"] for r in study["per_run"]]
-        starts += [abs(r["p_start"] - r["p_optimum"]) for r in study["per_run"]]
-        stepped += [r["steps"] > 0 for r in study["per_run"]]
-    errors_mean = float(np.mean(errors))
-    assert len(errors) == 48
-    assert errors_mean <= float(np.mean(starts))
-    assert errors_mean <= SURROGATE_ERROR_BOUND
-    # A loop that never steps would end where it started and pass the two bounds above; each run
-    # that steps must end nearer its optimum than it started, or within WITHIN of it (a run that
-    # starts closer to an interior optimum than one step can only land on its other side).
-    moved = np.flatnonzero(stepped)
-    assert len(moved) >= SURROGATE_MIN_STEPPED
-    ended, began = np.take(errors, moved), np.take(starts, moved)
-    assert np.all((ended < began) | (ended <= WITHIN))
-
-
-@pytest.mark.slow
-def test_surrogate_study_steps_toward_the_optimum_where_the_landscapes_are_deep(tmp_path):
-    """The seeded regression of convergence where the seed's optimizer moves: the shipped
-    landscapes of the person held on the belt in the shorter strap's device (10-14% deep, every
-    optimum inside the range; `experiments/validation_study/README.md`)."""
+def _surrogate_runs(tmp_path, backend_options=None):
+    """The runs of the seed's optimizer on 16 subjects' landscapes, 50 minutes, seeds 0-2."""
     runs = []
     for seed in range(3):
         study = run_study(
@@ -79,13 +45,40 @@ def test_surrogate_study_steps_toward_the_optimum_where_the_landscapes_are_deep(
                 seed=seed,
                 out_dir=tmp_path / f"seed{seed}",
                 sscm=False,
-                backend_options={"belt_gain": 1, "slack_dorsiflexion_deg": 15},
+                backend_options=backend_options or {},
             )
         )
         runs += study["per_run"]
+    assert len(runs) == 48
+    return runs
+
+
+@pytest.mark.slow
+def test_surrogate_study_converges_as_recorded(tmp_path):
+    """The seeded regression of convergence on the simulated subjects' landscapes."""
+    runs = _surrogate_runs(tmp_path)
     errors = np.array([r["p_error"] for r in runs])
     starts = np.array([abs(r["p_start"] - r["p_optimum"]) for r in runs])
-    assert len(runs) == 48 and max(r["p_optimum"] for r in runs) < 0.45
+    assert errors.mean() <= starts.mean()
+    assert errors.mean() <= SURROGATE_ERROR_BOUND
+    # A loop that never steps would end where it started and pass the two bounds above; each run
+    # that steps must end nearer its optimum than it started, or within WITHIN of it (a run that
+    # starts closer to an interior optimum than one step can only land on its other side).
+    moved = np.flatnonzero([r["steps"] > 0 for r in runs])
+    assert len(moved) >= SURROGATE_MIN_STEPPED
+    ended, began = errors[moved], starts[moved]
+    assert np.all((ended < began) | (ended <= WITHIN))
+
+
+@pytest.mark.slow
+def test_surrogate_study_steps_toward_the_optimum_where_the_landscapes_are_deep(tmp_path):
+    """The seeded regression of convergence where the seed's optimizer moves: the shipped
+    landscapes of the person held on the belt in the shorter strap's device (10-14% deep, every
+    optimum inside the range; `experiments/validation_study/README.md`)."""
+    runs = _surrogate_runs(tmp_path, {"belt_gain": 1, "slack_dorsiflexion_deg": 15})
+    errors = np.array([r["p_error"] for r in runs])
+    starts = np.array([abs(r["p_start"] - r["p_optimum"]) for r in runs])
+    assert max(r["p_optimum"] for r in runs) < 0.45
     assert errors.mean() <= DEEP_ERROR_BOUND < starts.mean()
     stepped = [r for r in runs if r["steps"] > 0]
     assert len(stepped) >= DEEP_MIN_STEPPED
