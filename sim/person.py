@@ -131,9 +131,9 @@ MAX_BELT_GAIN = 5.0
 BELT_PUSH_LIMIT = 0.5
 # Its bound ahead of the place, of the push-off: a person pushed ahead by the device eases off
 # by at most this much. Its push-off also carries its balance: eased by up to half (the bound
-# behind), the person run 0.4 m ahead by the stronger assistance throttled its push to 0.24-0.28
-# and, when the help went, 16 of 24 such walks fell; eased by at most a quarter, 4 of 24, the
-# landscapes unchanged (2026-12-25, `experiments/switch_robustness/README.md`).
+# behind), the person run 0.40-0.46 m ahead by the stronger assistance throttled its push to
+# 0.24-0.28 and, when the help went, 16 of 24 such walks fell; eased by at most a quarter, 4 of
+# 24, the landscapes hardly moved (2026-12-25, `experiments/switch_robustness/README.md`).
 BELT_EASE_LIMIT = 0.25
 
 
