@@ -254,6 +254,18 @@ def _fitted(day: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
     return day is not None and "failed" not in day
 
 
+def _tau_for(day: dict[str, Any] | None) -> float | None:
+    """The tau a subject's optimization uses: its SSCM day's fit clipped to `PLAUSIBLE_TAU_S`;
+    the literature's where the day failed, as a lab without a fit would (the subject's own tau is
+    a truth no lab has); None without an SSCM day, which leaves it to the backend (a
+    simulation's subject's own: the optimizer's regression apart from the fit's noise)."""
+    if day is None:
+        return None
+    if not _fitted(day):
+        return LITERATURE_TAU_S
+    return float(np.clip(day["tau_s"], *PLAUSIBLE_TAU_S))
+
+
 def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, Any]:
     """Run the study, write ``study.json`` in its folder, and return that object."""
     out_dir = records.prepare_dir(
@@ -297,7 +309,7 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
                 optimizer=name,
                 minutes=spec.minutes,
                 seed=spec.seed,
-                tau_s=None if not _fitted(day) else float(np.clip(day["tau_s"], *PLAUSIBLE_TAU_S)),
+                tau_s=_tau_for(day),
                 out_dir=out_dir / "runs" / name / f"subject-{subject:04d}",
                 optimizer_options=spec.optimizer_options,
                 backend_options=spec.backend_options,

@@ -6,9 +6,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bilo import records
+from bilo import study as study_module
 from bilo.backends import analytic
 from bilo.cli import main
 from bilo.commands.run import summarize as run_summary
@@ -352,6 +354,29 @@ def test_a_study_records_a_subject_that_fails_and_goes_on(tmp_path, monkeypatch)
     text = study_summary(study)
     assert "FAILED subject 1 (SSCM day): subject 1 fell" in text
     assert "FAILED subject 1 (run): subject 1 fell" in text
+
+
+def test_a_subject_whose_sscm_day_failed_is_optimized_on_the_literature_tau(tmp_path, monkeypatch):
+    original = study_module.sscm_day
+
+    def sscm_day(backend, rng, out_dir):
+        if backend.subject.index == 1:
+            raise RunError("subject 1 fell")
+        return original(backend, rng, out_dir)
+
+    monkeypatch.setattr(study_module, "sscm_day", sscm_day)
+    study = run_study(
+        StudySpec(
+            backend="analytic", subjects=2, minutes=5.0, workers=1, out_dir=tmp_path / "study"
+        )
+    )
+    fitted, failed = study["per_run"]
+    assert study["sscm_days"][1]["failed"] == "subject 1 fell" and "failed" not in failed
+    # Not the subject's own tau, which no lab has: the literature's 42 s.
+    assert failed["tau_s"] == 42.0 != failed["tau_true_s"]
+    assert "tau_sscm_s" not in failed and fitted["tau_s"] == pytest.approx(
+        np.clip(fitted["tau_sscm_s"], 20.0, 120.0)
+    )
 
 
 def _start_and_kill(argv, path, sig=signal.SIGKILL, size=100_000):

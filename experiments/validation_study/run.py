@@ -27,7 +27,7 @@ def per_subject(study: dict) -> str:
         if "failed" in r:
             lines.append(f"| {r['subject']} | failed: {r['failed']} |")
             continue
-        # A failed SSCM day leaves its cells empty; the run went on with the subject's own tau.
+        # A failed SSCM day leaves its cells empty; the run went on with the literature's tau.
         day = "tau_sscm_s" in r
         tau = f"{r['tau_sscm_s']:.1f}" if day else "day failed"
         optimum = f"{r['p_optimum_sscm_day']:.3f}" if day else "-"
