@@ -96,13 +96,18 @@ def cached_path(subject: int, cache_dir: Path | None = None, under: str | None =
     return (cache_dir or default_cache_dir()) / SHIPPED / (under or key()) / file_name(subject)
 
 
+def _shipped_data(subject: int) -> dict[str, Any] | None:
+    """The file shipped in the package for `subject`, whatever its key; None if none."""
+    entry = resources.files("sim") / SHIPPED / file_name(subject)
+    return json.loads(entry.read_text()) if entry.is_file() else None
+
+
 def shipped(subject: int, under: str | None = None) -> Calibration | None:
     """The calibration shipped in the package for `subject`, if computed under the key."""
-    entry = resources.files("sim") / SHIPPED / file_name(subject)
-    if not entry.is_file():
+    data = _shipped_data(subject)
+    if data is None or data.get("key") != (under or key()):
         return None
-    data = json.loads(entry.read_text())
-    return Calibration.from_json(data) if data.get("key") == (under or key()) else None
+    return Calibration.from_json(data)
 
 
 def cached(
@@ -139,12 +144,12 @@ def gains_for(subject: int, cache_dir: Path | None = None) -> TrackingGains:
     found = find(subject, cache_dir)
     if found is not None:
         return found.gains
-    entry = resources.files("sim") / SHIPPED / file_name(subject)
-    if entry.is_file():
+    stale = _shipped_data(subject)
+    if stale is not None:
         # Python's warning filter shows each subject's message once per process, not per walker.
         warnings.warn(
             f"subject {subject}'s shipped calibration was computed under key "
-            f"{json.loads(entry.read_text()).get('key')}, not the present code's {key()}: it "
+            f"{stale.get('key')}, not the present code's {key()}: it "
             "walks the shared gains until re-keyed (experiments/landscapes/rekey.py) or "
             "calibrated again",
             StaleCalibrationWarning,
