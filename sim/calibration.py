@@ -29,11 +29,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from bilo import records
 from bilo.errors import ConfigError
 from bilo.validation import check_int
 from sim.person import TrackingGains
-from sim.provenance import code_text, default_cache_dir, physics_digest
+from sim.provenance import code_text, default_cache_dir, physics_digest, read_cached, write_cached
 
 SHIPPED = "calibrations"
 
@@ -114,8 +113,7 @@ def cached(
     subject: int, cache_dir: Path | None = None, under: str | None = None
 ) -> Calibration | None:
     """The calibration cached for `subject` under the key (default: the present), if any."""
-    path = cached_path(subject, cache_dir, under)
-    return Calibration.from_json(json.loads(path.read_text())) if path.exists() else None
+    return read_cached(cached_path(subject, cache_dir, under), Calibration.from_json)
 
 
 def find(subject: int, cache_dir: Path | None = None) -> Calibration | None:
@@ -124,12 +122,12 @@ def find(subject: int, cache_dir: Path | None = None) -> Calibration | None:
     return shipped(subject, present) or cached(subject, cache_dir, present)
 
 
-def store(calibration: Calibration, cache_dir: Path | None = None) -> Path:
-    """Cache a calibration (atomically) where `find` looks for it."""
-    path = cached_path(calibration.subject, cache_dir, calibration.key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    records.write_json(path, calibration.to_json())
-    return path
+def store(calibration: Calibration, cache_dir: Path | None = None) -> Path | None:
+    """Cache a calibration (atomically) where `find` looks for it; its path, or None (with a
+    `sim.provenance.CacheWarning`) where the cache cannot be written."""
+    return write_cached(
+        cached_path(calibration.subject, cache_dir, calibration.key), calibration.to_json()
+    )
 
 
 class StaleCalibrationWarning(UserWarning):

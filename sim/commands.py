@@ -213,7 +213,8 @@ def _execute_calibrate(args: argparse.Namespace, progress: Progress) -> Result:
     path = None
     if found is None:
         found, source = calibrate(args.subject, config, progress), "computed"
-        path = str(calibration.store(found))
+        stored = calibration.store(found)
+        path = None if stored is None else str(stored)
     return {
         **found.to_json(),
         "source": source,

@@ -55,7 +55,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from bilo import records
 from bilo.backend import GroundTruth
 from bilo.backends.steady import MAPPED_RANGE
 from bilo.errors import RunError
@@ -68,7 +67,7 @@ from sim.exo import ExoConfig
 from sim.gait import summarize
 from sim.metabolics import MetabolicConfig
 from sim.person import TrackingGains
-from sim.provenance import default_cache_dir, physics_digest
+from sim.provenance import default_cache_dir, physics_digest, read_cached, write_cached
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import Subject
 from sim.walker import PersonKind, Walker, WalkerConfig
@@ -393,8 +392,7 @@ def find(
     found = shipped(subject, key, config)
     if found is not None:
         return found
-    path = cached_path(subject, key, cache_dir, config)
-    return _parse(json.loads(path.read_text()), config) if path.exists() else None
+    return read_cached(cached_path(subject, key, cache_dir, config), lambda d: _parse(d, config))
 
 
 def load(
@@ -433,9 +431,7 @@ def _load(
         measured = compute_surface(subject, config, key, progress)
     else:
         measured = compute(subject, config, key, progress)
-    path = cached_path(subject.number, key, cache_dir, config)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    records.write_json(path, measured.to_json())
+    write_cached(cached_path(subject.number, key, cache_dir, config), measured.to_json())
     return measured
 
 

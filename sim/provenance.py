@@ -8,17 +8,27 @@ editing the comments and docstrings of any source: a source enters as its code
 (`code_text`), so that mending the text beside the physics does not cost the hours of walking
 that measuring everything again takes. Any other edit, of layout too (blank lines and
 trailing spaces aside), changes the keys.
+
+The cache is a convenience, never a condition: a cached file that cannot be read is computed
+again, and a result that cannot be cached is still used, each with a `CacheWarning` naming the
+file (`read_cached`, `write_cached`).
 """
 
 import functools
 import hashlib
 import io
+import json
 import os
 import tokenize
+import warnings
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
+from typing import Any, TypeVar
 
 import mujoco
+
+from bilo import records
 
 # Sources that do not shape a walk: editing them must not invalidate the caches. The
 # calibration modules are among them because a calibration enters a landscape's key as the
@@ -114,3 +124,47 @@ def default_cache_dir() -> Path:
         return Path(os.environ["BILO_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "bilo"
+
+
+T = TypeVar("T")
+
+
+class CacheWarning(UserWarning):
+    """A file of the cache could not be read or written; the result is computed again, or used
+    without being cached."""
+
+
+def read_cached(path: Path, parse: Callable[[dict[str, Any]], T]) -> T | None:
+    """The result cached at `path`, parsed; None if there is none, and None with a
+    `CacheWarning` if the file cannot be read or parsed (a write cut short by a full disk, an
+    edit by hand), so that the caller computes it again and overwrites it."""
+    if not path.exists():
+        return None
+    try:
+        return parse(json.loads(path.read_text()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        warnings.warn(
+            f"cannot read the cached file {str(path)!r} ({type(exc).__name__}: {exc}); "
+            "computing it again",
+            CacheWarning,
+            stacklevel=2,
+        )
+        return None
+
+
+def write_cached(path: Path, obj: Mapping[str, Any]) -> Path | None:
+    """Cache `obj` at `path` (atomically); the path, or None with a `CacheWarning` if it cannot
+    be written (a cache folder that is read-only or not a folder): the result in hand is still
+    good, only the next process will compute it again."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        records.write_json(path, obj)
+    except OSError as exc:
+        warnings.warn(
+            f"cannot cache {str(path)!r} ({type(exc).__name__}: {exc}); going on without the "
+            "cache (set BILO_CACHE_DIR to a writable folder to keep it)",
+            CacheWarning,
+            stacklevel=2,
+        )
+        return None
+    return path

@@ -25,6 +25,7 @@ from sim.calibrate import (
 from sim.calibration import Calibration
 from sim.landscape import LandscapeConfig
 from sim.person import TrackingGains
+from sim.provenance import CacheWarning
 from sim.subjects import subject
 from sim.walker import Walker
 
@@ -110,6 +111,13 @@ def test_a_walker_walks_with_its_subjects_calibration(tmp_path: Path) -> None:
     assert calibration.gains_for(UNCALIBRATED, tmp_path) == gains
     calibration.store(replace(cached, key="0" * 16), tmp_path)
     assert calibration.find(UNCALIBRATED, tmp_path) == cached
+    # A cached file that cannot be read is none, said, and the shared gains walk.
+    path.write_text('{"subject": 60, "gains"')
+    with pytest.warns(CacheWarning, match="cannot read the cached file"):
+        assert calibration.gains_for(UNCALIBRATED, tmp_path) == TrackingGains()
+    # Nor can one be stored where the cache is a file: said, and nothing is raised.
+    with pytest.warns(CacheWarning, match="cannot cache"):
+        assert calibration.store(cached, path) is None
 
 
 def test_a_stale_shipped_calibration_walks_the_shared_gains_with_a_warning(

@@ -13,6 +13,7 @@ from bilo.parameters import END, ONSET
 from sim import landscape
 from sim.exo import ExoConfig
 from sim.landscape import Landscape, LandscapeConfig, Surface, SurfaceConfig
+from sim.provenance import CacheWarning
 from sim.smoothing import SmoothCost, SmoothSurface
 from sim.subjects import subject
 
@@ -248,6 +249,42 @@ def test_smooth_surface_follows_a_bowl_through_a_hole():
     assert fitted[0, 2] == pytest.approx(true[0, 2], abs=0.1)
     onset, end = smooth.minimiser()
     assert abs(onset - 0.2) < 0.03 and abs(end - 0.55) < 0.02
+
+
+def test_a_corrupt_cached_landscape_is_computed_again_and_overwritten(
+    monkeypatch, tiny_config, terrain, tmp_path
+):
+    computed = []
+
+    def compute(subject, config, key, progress):
+        computed.append(subject.number)
+        return terrain
+
+    monkeypatch.setattr(landscape, "compute", compute)
+    path = landscape.cached_path(0, landscape.code_key(tiny_config, 0), tmp_path, tiny_config)
+    path.parent.mkdir(parents=True)
+    # A write cut short (a full disk), and a file of the right JSON but not a landscape.
+    for text in ('{"p": [0.13, 0.2', '{"p": []}'):
+        path.write_text(text)
+        with pytest.warns(CacheWarning, match="cannot read the cached file .*computing it again"):
+            assert landscape.find(0, tiny_config, tmp_path) is None
+        with pytest.warns(CacheWarning):
+            assert landscape.load(subject(0), tiny_config, tmp_path) == terrain
+        assert Landscape.from_json(json.loads(path.read_text())) == terrain
+    assert computed == [0, 0]
+    assert landscape.find(0, tiny_config, tmp_path) == terrain
+    assert [f.name for f in path.parent.iterdir()] == [path.name]
+
+
+def test_a_landscape_that_cannot_be_cached_is_still_used(
+    monkeypatch, tiny_config, terrain, tmp_path
+):
+    monkeypatch.setattr(landscape, "compute", lambda subject, config, key, progress: terrain)
+    # The cache folder is a file: nothing can be written below it.
+    blocked = tmp_path / "cache"
+    blocked.write_text("")
+    with pytest.warns(CacheWarning, match="cannot cache .*going on without the cache"):
+        assert landscape.load(subject(0), tiny_config, blocked) == terrain
 
 
 def test_a_fallen_point_is_walked_again_but_an_unpowered_walk_once(monkeypatch, tiny_config):
