@@ -10,8 +10,9 @@ import argparse
 import json
 import os
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+import warnings
+from collections.abc import Callable, Sequence
+from typing import NoReturn, TextIO
 
 from bilo import __version__, plugins
 from bilo.command import Command
@@ -40,6 +41,23 @@ def _load_commands() -> list[Command]:
             )
         commands.append(command)
     return commands
+
+
+def _warning_line(name: str) -> Callable[..., None]:
+    """A `warnings.showwarning` that writes a warning as one line on stderr, as the command's
+    errors are (Python's own adds the source file and line, which tell a lab user nothing)."""
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        (file or sys.stderr).write(f"bilo {name}: warning: {message}\n")
+
+    return show
 
 
 def build_parser(commands: Sequence[Command]) -> argparse.ArgumentParser:
@@ -71,7 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0 (got {args.seed})")
-        result = command.execute(args, progress)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_line(command.name)
+            result = command.execute(args, progress)
     except ConfigError as exc:
         print(f"bilo {command.name}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -8,7 +8,6 @@ instead of Fig. 7, its path of settings on the ground truth's contours (``path.p
 over several its distance to the optimum.
 """
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +34,7 @@ def _pyplot() -> Any:
 
 
 def _load(path: Path) -> Any:
-    return json.loads(path.read_text()) if path.exists() else None
+    return records.read_json(path) if path.exists() else None
 
 
 def _save(plt: Any, fig: Any, path: Path) -> Path:

@@ -9,6 +9,8 @@ folder alone).
 
 import json
 import os
+import shutil
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -50,11 +52,31 @@ def prepare_dir(path: Path) -> Path:
     return path
 
 
+def discard_unmeasured(path: Path) -> bool:
+    """Remove a run's or a study's folder, made by this process, if no breath was recorded in it
+    (a bad argument found only once the backend was built); whether it was removed. A folder
+    with any breath below it is kept whole: a run never loses data."""
+    if any(p.stat().st_size > 0 for p in path.rglob(BREATHS)):
+        return False
+    shutil.rmtree(path)
+    return True
+
+
 def write_json(path: Path, obj: Mapping[str, Any]) -> None:
     """Write a JSON file atomically (a reader never sees half a file)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    # A temporary file of each writer's own beside the target: two processes writing the same
+    # file (two studies filling one cache) must not write into one another's half. Named by
+    # process and thread rather than made by `tempfile`, whose files are private to their owner,
+    # so that the result keeps the permissions any file written here gets.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        with tmp.open("w") as out:
+            out.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 class RecordWriter:
@@ -134,10 +156,22 @@ def collect(rows: Iterable[dict[str, Any]], path: Path | None) -> list[dict[str,
     return kept
 
 
+def read_json(path: Path) -> Any:
+    """A record file's JSON; `RunError` naming the file where it cannot be read or parsed."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise RunError(f"cannot read {str(path)!r}: {exc}") from exc
+
+
 def read_records(path: Path) -> Iterator[dict[str, Any]]:
-    """The records of a JSON-lines file; a final line cut short by a crash is skipped."""
+    """The records of a JSON-lines file; a final line cut short by a crash is skipped, any other
+    line that is not JSON is a `RunError` naming the file and the line."""
     with path.open(encoding="utf-8") as handle:
-        for line in handle:
+        for number, line in enumerate(handle, start=1):
             if not line.endswith("\n"):
                 return
-            yield json.loads(line)
+            try:
+                yield json.loads(line)
+            except ValueError as exc:
+                raise RunError(f"{str(path)!r}, line {number}, is not a record: {exc}") from exc

@@ -5,7 +5,7 @@ setting and the backend (breath timing, noise), so a study's run of subject 3 wi
 the same as `bilo run --subject 3 --seed 7`, whatever the number of workers.
 """
 
-import json
+import os
 import platform
 import time
 from collections.abc import Mapping
@@ -150,13 +150,31 @@ class RerunTarget:
     spawn: bool = False
     rates: Mapping[str, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # Checked before the run's folder exists: the recorder opens the file only once the
+        # backend is up, and a path it cannot write would stop the run with its records begun.
+        if self.path is None:
+            return
+        folder = self.path.parent
+        if self.path.is_dir():
+            raise ConfigError(f"--rerun {str(self.path)!r} is a folder; give a file (FILE.rrd)")
+        if not folder.is_dir():
+            raise ConfigError(
+                f"--rerun {str(self.path)!r}: no folder {str(folder)!r} to write it in"
+            )
+        if not os.access(folder, os.W_OK):
+            raise ConfigError(f"--rerun {str(self.path)!r}: folder {str(folder)!r} is not writable")
+
 
 def run(
     spec: RunSpec, progress: Progress | None = None, rerun: RerunTarget | None = None
 ) -> dict[str, Any]:
     """Run one session, writing its records, and return the summary of `interface.md`."""
     start = start_setting(spec)
-    make_optimizer(spec, start, None)  # bad optimizer options fail before any folder exists
+    # A bad optimizer or backend name fails before any folder exists; the backend's options are
+    # checked as it is built, in its folder (a rig's backend writes its raw logs there).
+    make_optimizer(spec, start, None)
+    plugins.load(plugins.BACKENDS, spec.backend)
     out_dir = records.prepare_dir(spec.out_dir or records.default_dir(run_label(spec)))
     spec = replace(spec, out_dir=out_dir)
     config = {
@@ -167,7 +185,13 @@ def run(
         "start": list(start),
     }
     records.write_json(out_dir / records.CONFIG, config)
-    return _drive(spec, start, progress, replay=[], rerun=rerun)
+    try:
+        return _drive(spec, start, progress, replay=[], rerun=rerun)
+    except ConfigError:
+        # Refused before a breath was measured (a backend option): the corrected command may use
+        # the same folder.
+        records.discard_unmeasured(out_dir)
+        raise
 
 
 def resume(
@@ -185,11 +209,10 @@ def resume(
     config_path = out_dir / records.CONFIG
     if not config_path.exists():
         raise ConfigError(f"--resume {str(out_dir)!r}: no {records.CONFIG} there")
-    if (out_dir / records.SUMMARY).exists() and json.loads(
-        (out_dir / records.SUMMARY).read_text()
-    ).get("completed"):
+    summary = out_dir / records.SUMMARY
+    if summary.exists() and records.read_json(summary).get("completed"):
         raise ConfigError(f"--resume {str(out_dir)!r}: that session is complete")
-    config = json.loads(config_path.read_text())
+    config = records.read_json(config_path)
     recorded = dict(config["spec"])
     recorded["out_dir"] = out_dir
     recorded["backend_options"] = {**recorded["backend_options"], **backend_options}

@@ -76,6 +76,11 @@ class StudySpec:
             check_int("workers", self.workers, 1, 1024)
         if self.executor not in EXECUTORS:
             raise ConfigError(f"executor must be one of {EXECUTORS} (got {self.executor!r})")
+        # Each optimizer's runs go to a folder of its name and a column of its name.
+        repeated = sorted({n for n in self.optimizers if self.optimizers.count(n) > 1})
+        if repeated:
+            raise ConfigError(f"optimizers must differ (named twice: {', '.join(repeated)})")
+        plugins.load(plugins.BACKENDS, self.backend)
         # Fail before any worker starts: each optimizer is built once with the study's options.
         bounds = Bounds.of(parameters, self.optimizer_options)
         middle = tuple(float(v) for v in (bounds.low + bounds.high) / 2)
@@ -272,6 +277,16 @@ def run_study(spec: StudySpec, progress: Progress | None = None) -> dict[str, An
         spec.out_dir
         or records.default_dir(f"study-{spec.backend}-n{spec.subjects}-seed{spec.seed}")
     )
+    try:
+        return _run_study(spec, out_dir, progress)
+    except ConfigError:
+        # A backend option refused by the first run: nothing measured, so the corrected command
+        # may use the same folder.
+        records.discard_unmeasured(out_dir)
+        raise
+
+
+def _run_study(spec: StudySpec, out_dir: Path, progress: Progress | None) -> dict[str, Any]:
     workers = spec.workers or os.cpu_count() or 1
 
     def spread(task: Task, specs: list[RunSpec], label: str) -> list[dict[str, Any]]:

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from bilo.cli import main
 from bilo.commands.run import summarize as run_summary
 from bilo.commands.sscm import summarize as sscm_summary
 from bilo.commands.study import summarize as study_summary
-from bilo.errors import RunError
+from bilo.errors import ConfigError, RunError
 from bilo.study import StudySpec, run_study
 
 BILO = str(Path(sys.executable).with_name("bilo"))
@@ -148,18 +149,73 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
             ["sscm", "--backend", "surrogate", "--backend-opt", "person=robot"],
             "person must be tracking or reflex (got 'robot')",
         ),
+        (["run", "--backend", "analytic", "--backend-opt", "nosuch=1"], "unknown analytic option"),
+        (
+            ["study", "--backend", "analytic", "--subjects", "2", "--backend-opt", "nosuch=1"],
+            "unknown analytic option",
+        ),
+        (["study", "--backend", "nope"], "unknown backend 'nope'"),
+        (
+            ["study", "--backend", "analytic", "--optimizer", "koller", "felt", "koller"],
+            "optimizers must differ (named twice: koller)",
+        ),
+        (
+            ["run", "--backend", "analytic", "--rerun", "nowhere/x.rrd"],
+            "--rerun 'nowhere/x.rrd': no folder 'nowhere' to write it in",
+        ),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, message):
-    proc = subprocess.run(
-        [BILO, *argv, "--out", str(tmp_path / "x")] if argv[0] != "walkies" else [BILO, *argv],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
+    out = ["--out", str(tmp_path / "x")] if argv[0] != "walkies" else []
+    proc = subprocess.run([BILO, *argv, *out], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and message in proc.stderr
+    # Nothing is left behind, so the corrected command can use the same --out.
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_refused_after_its_first_breaths_keeps_its_records(tmp_path, monkeypatch):
+    from bilo import session
+
+    def refuse(*args, **kwargs):
+        # A refusal once breaths are on disk (a backend refusing a setting mid-run).
+        (tmp_path / "run" / records.BREATHS).write_text('{"breath": 1}\n')
+        raise ConfigError("onset must be in [0.13, 0.58] (got 0.7)")
+
+    monkeypatch.setattr(session, "optimize", refuse)
+    with pytest.raises(ConfigError):
+        session.run(session.RunSpec(backend="analytic", minutes=1.0, out_dir=tmp_path / "run"))
+    kept = sorted(p.name for p in (tmp_path / "run").iterdir())
+    assert kept == [records.BREATHS, records.CONFIG, records.TRUTH]
+
+
+def test_corrupt_records_are_named_in_the_error(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert (
+        main(["run", "--backend", "analytic", "--minutes", "3", "--quiet", "--out", str(out)]) == 0
+    )
+    (out / records.SUMMARY).write_text("{garbage")
+    assert main(["plot", str(out), "--quiet"]) == 1
+    assert f"cannot read '{out / records.SUMMARY}'" in capsys.readouterr().err
+    (out / records.SUMMARY).unlink()
+    lines = (out / records.BREATHS).read_text().splitlines(keepends=True)
+    (out / records.BREATHS).write_text("".join([*lines[:2], "{cut\n", *lines[2:]]))
+    with pytest.raises(RunError, match="line 3, is not a record"):
+        list(records.read_records(out / records.BREATHS))
+
+
+def test_a_warning_is_one_line_naming_the_command(tmp_path, capsys, monkeypatch):
+    def warn_then_run(*args, **kwargs):
+        warnings.warn("the cart's clock drifts", UserWarning, stacklevel=1)
+        return {"p_final": 0.3}
+
+    monkeypatch.setattr("bilo.commands.run.run", warn_then_run)
+    argv = ["run", "--backend", "analytic", "--json", "--quiet", "--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "bilo run: warning: the cart's clock drifts\n"
+    assert json.loads(captured.out) == {"p_final": 0.3}
 
 
 def test_fifty_minute_run_under_two_seconds(tmp_path):

@@ -55,3 +55,28 @@ def test_the_cut_line_alone_is_dropped(tmp_path, kept, cut):
     path.write_text(kept + cut)
     records.RecordWriter(path).close()
     assert path.read_text() == kept
+
+
+def test_write_json_replaces_the_file_whole_and_leaves_no_temporary_behind(tmp_path: Path) -> None:
+    path = tmp_path / "summary.json"
+    # Another writer's temporary (under the old fixed name): neither read nor removed.
+    other = tmp_path / "summary.json.tmp"
+    other.write_text("half a fil")
+    records.write_json(path, {"a": 1})
+    records.write_json(path, {"b": [1.5, 2]})
+    assert json.loads(path.read_text()) == {"b": [1.5, 2]}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json", "summary.json.tmp"]
+    assert other.read_text() == "half a fil"
+    # The permissions of any file written here, not a temporary file's private ones.
+    plain = tmp_path / "plain"
+    plain.write_text("")
+    assert path.stat().st_mode == plain.stat().st_mode
+
+
+def test_write_json_that_fails_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> None:
+    path = tmp_path / "summary.json"
+    records.write_json(path, {"a": 1})
+    with pytest.raises(ValueError):
+        records.write_json(path, {"a": float("nan")})
+    assert json.loads(path.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]

@@ -13,10 +13,11 @@ from bilo.session import PARAMETERS
 def add_backend(parser: argparse.ArgumentParser, default: str = "sim") -> None:
     """`--backend`, defaulting to `default` when installed, else the first installed backend."""
     installed = plugins.available(plugins.BACKENDS)
+    chosen = default if default in installed else installed[0]
     parser.add_argument(
         "--backend",
-        default=default if default in installed else installed[0],
-        help=f"where the subject lives (installed: {', '.join(installed)})",
+        default=chosen,
+        help=f"where the subject lives (default {chosen}; installed: {', '.join(installed)})",
     )
 
 

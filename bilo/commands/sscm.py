@@ -1,7 +1,6 @@
 """`bilo sscm`: the seed's steady-state cost mapping on a backend."""
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -85,9 +84,9 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
 def _record(stream: Any, out_dir: Path, result: Result) -> None:
     from bilo.rerun_log import record_sscm
 
-    config = json.loads((out_dir / records.CONFIG).read_text())
+    config = records.read_json(out_dir / records.CONFIG)
     truth_path = out_dir / records.TRUTH
-    truth = json.loads(truth_path.read_text()) if truth_path.exists() else None
+    truth = records.read_json(truth_path) if truth_path.exists() else None
     record_sscm(
         stream,
         list(records.read_records(out_dir / records.BREATHS)),

@@ -1,10 +1,14 @@
 """The sim and surrogate backends: physics breath by breath, and the same subject without it."""
 
+import json
+
 import numpy as np
 import pytest
+from scipy import stats
 
 from bilo.backend import BackendRequest, Mode
 from bilo.breath import BreathSettings
+from bilo.cli import main
 from bilo.errors import ConfigError
 from sim import backend as sim_backend
 from sim import surrogate
@@ -90,6 +94,37 @@ def test_noise_follows_the_subjects_snr_on_a_persons_cost(terrain):
     assert breathing.tau_s == person.tau_s and breathing.noise == "student-t"
     # A cart of a given noise in W/kg overrides the SNR's.
     assert breathing_of(person, terrain, {"noise_sd": 1.35}).noise_sd == 1.35
+
+
+def test_a_carts_failures_reach_a_surrogate_run_from_the_command_line(tmp_path):
+    def breaths(name, *options):
+        out = tmp_path / name
+        argv = ["run", "--backend", "surrogate", "--minutes", "10", "--quiet", "--out", str(out)]
+        for option in options:
+            argv += ["--backend-opt", option]
+        assert main(argv) == 0
+        return [json.loads(line) for line in (out / "breaths.jsonl").read_text().splitlines()]
+
+    plain = breaths("plain")
+    # 10 minutes at about 19 breaths a minute: about 190 breaths, of which 30% are missed
+    # (binomial SD about 6 breaths, 0.03 of the ratio).
+    missed = breaths("missed", "missing_rate=0.3")
+    assert 0.6 < len(missed) / len(plain) < 0.8
+    # A missed breath's time goes into the next one reported: the session still lasts 10 minutes,
+    # and some reported breaths span two or more of the plain run's intervals.
+    assert missed[-1]["t_s"] == pytest.approx(plain[-1]["t_s"], abs=15.0)
+    assert max(b["h_s"] for b in missed) > 1.8 * np.median([b["h_s"] for b in plain])
+    # Outliers in 1 of 10 breaths at 8 times the noise's SD: the variance of breath-to-breath
+    # changes grows 1 + 0.1 * 64 times, their SD about 2.7-fold (some 19 outliers in 190
+    # breaths: this seed's 2.0-fold).
+    wild = breaths("wild", "outlier_rate=0.1", "outlier_sd_factor=8")
+    spread = [np.std(np.diff([b["y"] for b in run])) for run in (plain, wild)]
+    assert spread[1] > 1.5 * spread[0]
+    # Heavy tails (Student-t, 3 degrees of freedom) of the same SD: the changes' excess kurtosis,
+    # about 0 for Gaussian noise (SE about 0.35 on some 185 breaths), is large.
+    heavy = breaths("heavy", "noise=student-t", "noise_df=3")
+    kurtosis = [stats.kurtosis(np.diff([b["y"] for b in run])) for run in (plain, heavy)]
+    assert abs(kurtosis[0]) < 1.0 < kurtosis[1]
 
 
 def test_bad_settings_and_options_are_config_errors(terrain):
