@@ -72,7 +72,7 @@ def build_parser(commands: Sequence[Command]) -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
         command.add_arguments(p)
-        p.set_defaults(_command=command)
+        p.set_defaults(_command=command, _parser=p)
     return parser
 
 
@@ -83,7 +83,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, RunError) as exc:
         print(f"bilo: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    args = build_parser(commands).parse_args(argv)
+    args, extra = build_parser(commands).parse_known_args(argv)
+    if extra:
+        # Said by the command's own parser, so the line names the command (`bilo walk: error`).
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     command: Command = args._command
     progress = Progress(enabled=not args.quiet)
     try:

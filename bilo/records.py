@@ -43,7 +43,9 @@ def default_dir(label: str) -> Path:
 
 def prepare_dir(path: Path) -> Path:
     """Create a fresh run folder; an existing folder with records in it is refused."""
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"out dir {str(path)!r} is a file; choose a new or empty folder")
+    if path.exists() and any(path.iterdir()):
         raise ConfigError(f"out dir {str(path)!r} already exists and is not empty; choose another")
     try:
         path.mkdir(parents=True, exist_ok=True)

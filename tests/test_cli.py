@@ -135,6 +135,7 @@ def test_run_over_two_parameters_summarises_the_setting(tmp_path, capsys):
         (["run", "--minutes", "soon"], "invalid float value: 'soon'"),
         (["study", "--backend", "analytic", "--subjects", "0"], "subjects must be an integer"),
         (["walkies"], "invalid choice: 'walkies'"),
+        (["sscm", "--backend", "analytic", "--minutes", "3"], "bilo sscm: error: unrecognized"),
         (["run", "--param", "onset", "pressure"], "argument --param: invalid choice: 'pressure'"),
         (
             ["run", "--backend", "analytic", "--rerun-rate", "body_hz=fast"],
