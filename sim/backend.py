@@ -28,13 +28,16 @@ gait. The option ``belt_gain`` makes the tracking person keep its place on the t
 (`sim.walker.WalkerConfig.belt_gain`; default 0, its own pace, which moves with the onset by
 2-6%), and ``slack_dorsiflexion_deg`` fits the device's strap to be slack only up to that ankle
 angle at OFF pressure (`sim.walker.WalkerConfig.fitted_exo`; default the person's fit, 25
-degrees for the tracking person): their landscapes are then computed on first use and cached,
-and the same person in the same device walks in the loop. The `surrogate` backend takes the
-same options.
+degrees for the tracking person), and ``motor_noise`` adds torque fluctuations to the tracking
+person's joints (`sim.walker.WalkerConfig.motor_noise`; default 0): their landscapes are then
+computed on first use and cached, and the same person in the same device walks in the loop, its
+fluctuations drawn from the session's seed (its landscape's walks all draw one set). The
+`surrogate` backend takes the same options.
 """
 
 import logging
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -69,7 +72,7 @@ from sim.walker import Walker
 LOG = logging.getLogger(__name__)
 PREROLL_S = 20.0
 # The options of the sim and surrogate backends beside the breath model's (`walks_of`).
-OWN_OPTIONS = ("person", "belt_gain", "slack_dorsiflexion_deg")
+OWN_OPTIONS = ("person", "belt_gain", "slack_dorsiflexion_deg", "motor_noise")
 TICKS_PER_CHUNK = 250
 
 
@@ -88,10 +91,11 @@ class SimBackend(Backend):
         rng: np.random.Generator,
         walks: LandscapeConfig | None = None,
         truth: GroundTruth | None = None,
+        noise_seed: int = 0,
     ) -> None:
         walks = walks or LandscapeConfig()
         self._person = subject
-        self._config = walks.walker_config
+        self._config = replace(walks.walker_config, noise_seed=noise_seed)
         self._exo = walks.exo
         self._truth = truth or terrain.truth()
         self._info = SubjectInfo(subject.number, subject.body.mass_kg, subject.tau_s, self._truth)
@@ -223,7 +227,8 @@ def walks_of(options: Mapping[str, Any]) -> LandscapeConfig:
     as `LandscapeConfig`'s fields (which checks them): the person the option ``person`` names
     (default tracking), keeping its place on the belt as hard as ``belt_gain`` says (default 0:
     its own pace; `WalkerConfig.belt_gain`), the device's strap slack up to
-    ``slack_dorsiflexion_deg`` (default: the person's fit; `WalkerConfig.fitted_exo`)."""
+    ``slack_dorsiflexion_deg`` (default: the person's fit; `WalkerConfig.fitted_exo`), with
+    ``motor_noise`` (default 0; `WalkerConfig.motor_noise`)."""
     return LandscapeConfig(**{name: options[name] for name in OWN_OPTIONS if name in options})
 
 
@@ -234,7 +239,8 @@ def who_walks(walks: LandscapeConfig) -> str:
     belt = f", belt gain {walks.belt_gain:g}" if walks.belt_gain else ""
     slack = walks.slack_dorsiflexion_deg
     strap = "" if slack is None else f", strap slack to {slack:g} deg"
-    return f"{walks.person} person{belt}{strap}"
+    noise = f", motor noise {walks.motor_noise:g}" if walks.motor_noise else ""
+    return f"{walks.person} person{belt}{strap}{noise}"
 
 
 def landscape_of(subject: Subject, walks: LandscapeConfig) -> Landscape:
@@ -278,4 +284,6 @@ def create(request: BackendRequest) -> SimBackend:
     truth = truth_of(subject, terrain, request.parameters, walks)
     rng = np.random.default_rng(np.random.SeedSequence(request.seed))
     breathing = breathing_of(subject, terrain, options)
-    return SimBackend(subject, terrain, breathing, rng, walks, truth=truth)
+    # The session's own motor noise, from its seed without drawing on the breaths' stream.
+    noise_seed = int(np.random.SeedSequence(request.seed).generate_state(1, np.uint64)[0] >> 1)
+    return SimBackend(subject, terrain, breathing, rng, walks, truth=truth, noise_seed=noise_seed)

@@ -11,7 +11,7 @@ from bilo.progress import Progress
 from sim import calibration
 from sim.body import build_model
 from sim.calibrate import ACCEPTED, CALIBRATED, TARGETS, CalibrationConfig, calibrate
-from sim.person import MAX_BELT_GAIN
+from sim.person import MAX_BELT_GAIN, MAX_MOTOR_NOISE
 from sim.recording import WalkRecorder
 from sim.subjects import subject
 from sim.walk import WalkConfig, walk
@@ -27,6 +27,18 @@ def add_belt_gain(parser: argparse.ArgumentParser) -> None:
         default=0.0,
         help="the tracking person keeps its place on the treadmill's belt, its push-off rising "
         f"by this much per metre behind, 0-{MAX_BELT_GAIN:g} (default 0: it keeps its own pace)",
+    )
+
+
+def add_motor_noise(parser: argparse.ArgumentParser) -> None:
+    """The ``--motor-noise`` option of `bilo walk` and the landscape scripts
+    (`WalkerConfig.motor_noise`)."""
+    parser.add_argument(
+        "--motor-noise",
+        type=float,
+        default=0.0,
+        help="torque fluctuations on each of the tracking person's joints, SD as a fraction of "
+        f"body weight x leg length, 0-{MAX_MOTOR_NOISE:g} (default 0: none)",
     )
 
 
@@ -47,12 +59,13 @@ def walker_config_of(
     person: PersonKind,
     belt_gain: float,
     slack_deg: float | None = None,
+    motor_noise: float = 0.0,
 ) -> WalkerConfig:
     """The walker's config from a script's options, its device's fit (`slack_deg`,
     `WalkerConfig.fitted_exo`) checked too, or the parser's exit 2 with the config's reason,
     before any walk starts in a worker."""
     try:
-        config = WalkerConfig(person=person, belt_gain=belt_gain)
+        config = WalkerConfig(person=person, belt_gain=belt_gain, motor_noise=motor_noise)
         config.fitted_exo(slack_dorsiflexion_deg=slack_deg)
     except ConfigError as exc:
         parser.error(str(exc))
@@ -84,6 +97,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
         "tendons under Geyer and Herr's reflexes; slower, experimental)",
     )
     add_belt_gain(parser)
+    add_motor_noise(parser)
     add_strap_slack(parser)
     parser.add_argument(
         "--assist-fraction",
@@ -120,6 +134,7 @@ def _execute(args: argparse.Namespace, progress: Progress) -> Result:
         person=args.person,
         belt_gain=args.belt_gain,
         slack_dorsiflexion_deg=args.slack_deg,
+        motor_noise=args.motor_noise,
     )
     if args.rerun is None and not args.rerun_spawn:
         return walk(config, progress)

@@ -104,6 +104,9 @@ class LandscapeConfig:
             (`WalkerConfig.activation_s`; 0, the shipped landscapes').
         belt_gain: how hard the tracking person keeps its place on the belt
             (`WalkerConfig.belt_gain`; 0, the shipped landscapes').
+        motor_noise: the tracking person's torque fluctuations (`WalkerConfig.motor_noise`; 0,
+            the shipped landscapes'); every walk of a landscape draws the same fluctuations
+            (noise seed 0), so that its points differ by the setting alone.
         slack_dorsiflexion_deg: the ankle angle up to which the device's strap is slack at OFF
             pressure (`ExoConfig.slack_dorsiflexion_deg`); None, the shipped landscapes': the
             person's fit (`sim.walker.DEVICE_FIT_DEG`).
@@ -121,13 +124,14 @@ class LandscapeConfig:
     activation_s: float = 0.0
     belt_gain: float = 0.0
     slack_dorsiflexion_deg: float | None = None
+    motor_noise: float = 0.0
 
     def __post_init__(self) -> None:
         # Frozen: the validated values are stored once, as floats.
         for name, low, high in _RANGES:
             object.__setattr__(self, name, check_range(name, getattr(self, name), low, high))
         # Their ranges are the walker's and the device's, checked with their messages below.
-        for name in ("activation_s", "belt_gain", "slack_dorsiflexion_deg"):
+        for name in ("activation_s", "belt_gain", "slack_dorsiflexion_deg", "motor_noise"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, check_range(name, value))
@@ -139,7 +143,10 @@ class LandscapeConfig:
     def walker_config(self) -> WalkerConfig:
         """How each walk is run."""
         return WalkerConfig(
-            person=self.person, activation_s=self.activation_s, belt_gain=self.belt_gain
+            person=self.person,
+            activation_s=self.activation_s,
+            belt_gain=self.belt_gain,
+            motor_noise=self.motor_noise,
         )
 
     @property
@@ -335,6 +342,7 @@ WALKER_TAGS = (
     ("activation_s", "activation"),
     ("belt_gain", "belt"),
     ("slack_dorsiflexion_deg", "slack"),
+    ("motor_noise", "noise"),
 )
 
 

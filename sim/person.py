@@ -76,6 +76,14 @@ it at once, as the shipped calibrations and landscapes were found; with a lag th
 no longer drops within the tick the device's torque comes in
 (`experiments/landscapes/activation.py`). The PD terms act at once either way.
 
+A person's strides are never quite alike (stride time varies by a few percent from one to the
+next); this one's are, to well under 1%, so that its steady cost at one device setting is that of
+one limit cycle, which can change abruptly from one onset to the next. `motor_noise` (default 0:
+none, the shipped walker's) adds to each joint's torque an Ornstein-Uhlenbeck fluctuation of SD
+`motor_noise` times M g L and correlation time `MOTOR_NOISE_TAU_S`, drawn from the person's own
+seeded generator. It is the person's torque, so the metabolic model charges its work; the level
+is ours, set by the stride variability it gives, not a measured torque noise.
+
 Why route (a) is the default: it was the first that walked, and its landscapes are measured and
 shipped. Route (b), `sim.reflex.ReflexPerson` (muscles with compliant tendons under Geyer and
 Herr's reflexes), is the second `Person` (`bilo walk --person reflex`); it meets the issue's gait
@@ -91,6 +99,7 @@ from typing import Protocol
 import numba
 import numpy as np
 
+from bilo.errors import ConfigError
 from bilo.validation import check_range
 from sim import reference
 from sim.body import GRAVITY, SIDES
@@ -135,6 +144,13 @@ BELT_PUSH_LIMIT = 0.5
 # 0.24-0.28 and, when the help went, 16 of 24 such walks fell; eased by at most a quarter, 4 of
 # 24, the landscapes hardly moved (2026-12-25, `experiments/switch_robustness/README.md`).
 BELT_EASE_LIMIT = 0.25
+# Motor noise (`TrackingPerson`'s `motor_noise`): the correlation time of the torque fluctuations
+# added to each joint, s. A muscle's force fluctuates mostly below about 10 Hz, its twitch and
+# activation low-passing the motor units' firing; 50 ms is our choice within that.
+MOTOR_NOISE_TAU_S = 0.05
+# The largest motor noise accepted, of M g L: at 0.01 the walker's stride time already varies as
+# much as a person's (CV 1.5-1.7%) and some walks fall (`experiments/landscapes/README.md`).
+MAX_MOTOR_NOISE = 0.02
 
 
 class Person(Protocol):
@@ -427,13 +443,19 @@ class TrackingPerson:
         reflex_unloading: float = 0.5,
         activation_s: float = 0.0,
         belt_gain: float = 0.0,
+        motor_noise: float = 0.0,
+        rng: np.random.Generator | None = None,
     ) -> None:
         self.gains = gains or TrackingGains()
         check_range("activation_s", activation_s, 0.0, MAX_ACTIVATION_S)
         self.belt_gain = check_range("belt_gain", belt_gain, 0.0, MAX_BELT_GAIN)
+        check_range("motor_noise", motor_noise, 0.0, MAX_MOTOR_NOISE)
+        if motor_noise and rng is None:
+            raise ConfigError("motor_noise needs the person's random generator (rng)")
         # The fraction of the way a first-order lag of time constant activation_s moves in a tick.
         self._follow = 1.0 if activation_s == 0.0 else -math.expm1(-tick_s / activation_s)
         self._drive = np.zeros(len(SIDES))
+        self._noise = np.zeros(6)
         # Segment lengths for the planar kinematics of foot placement.
         self._thigh_len = thigh_m
         self._shank_len = shank_m
@@ -500,13 +522,21 @@ class TrackingPerson:
         self.reset(0.0)
         # One tick compiles the kernels, or loads them from numba's cache, here rather than
         # inside a walk's first, timed tick; `reset` then clears what it left.
+        self._rng: np.random.Generator | None = None
         self.control(0.0, np.zeros(9), np.zeros(9), (0.0, 0.0), [], (0.0, 0.0))
         self._exo_count[:] = 0.0
         self.reset(0.0)
+        # An Ornstein-Uhlenbeck torque of SD motor_noise * M g L on each joint, stepped once a
+        # tick; set after the warm-up tick, which must draw nothing.
+        keep = math.exp(-tick_s / MOTOR_NOISE_TAU_S)
+        self._noise_keep = keep
+        self._noise_kick = motor_noise * stiff * math.sqrt(1.0 - keep * keep)
+        self._rng = rng if motor_noise else None
 
     def reset(self, time: float) -> None:
         self.stance = {"r": True, "l": True}
         self._drive[:] = 0.0
+        self._noise[:] = 0.0
         self._last_time = time
         self.last_hs = {"r": time, "l": time - 0.5 * self.nominal_stride}
         self.last_to = dict.fromkeys(SIDES, time - 0.5 * self.nominal_stride)
@@ -655,6 +685,13 @@ class TrackingPerson:
             self._drive,
             self._follow,
         )
+        if self._rng is not None:
+            noise = self._noise
+            noise *= self._noise_keep
+            noise += self._noise_kick * self._rng.standard_normal(6)
+            # The person's own torque (MuJoCo adds ctrl to its bias), so the metabolic model
+            # charges its work.
+            self._out_ctrl[:6] += noise
 
     def _ankle_x(self, leg: int, qpos: np.ndarray) -> float:
         """Horizontal position of leg's (0 right, 1 left) ankle, from planar kinematics."""

@@ -53,6 +53,8 @@ class WalkConfig:
             (`WalkerConfig.belt_gain`; 0, the default: its own pace).
         slack_dorsiflexion_deg: the ankle angle up to which the device's strap is slack at OFF
             pressure (`WalkerConfig.fitted_exo`; None, the default: the person's fit).
+        motor_noise: the tracking person's torque fluctuations (`WalkerConfig.motor_noise`;
+            0, the default: none), drawn with noise seed 0.
     """
 
     subject: int = 0
@@ -64,6 +66,7 @@ class WalkConfig:
     person: PersonKind = "tracking"
     belt_gain: float = 0.0
     slack_dorsiflexion_deg: float | None = None
+    motor_noise: float = 0.0
 
     def __post_init__(self) -> None:
         check_int("subject", self.subject, 0)
@@ -83,7 +86,9 @@ class WalkConfig:
 
     def walker_config(self) -> WalkerConfig:
         """How the walker is run."""
-        return WalkerConfig(person=self.person, belt_gain=self.belt_gain)
+        return WalkerConfig(
+            person=self.person, belt_gain=self.belt_gain, motor_noise=self.motor_noise
+        )
 
 
 class BareClock:
@@ -188,6 +193,7 @@ def walk(
         "subject": config.subject,
         "person": config.person,
         "belt_gain": config.belt_gain,
+        "motor_noise": config.motor_noise,
         "slack_dorsiflexion_deg": None if exo is None else exo.slack_dorsiflexion_deg,
         "p": config.p,
         "exo": config.exo,

@@ -30,6 +30,7 @@ from sim.person import (
     DEG,
     MAX_ACTIVATION_S,
     MAX_BELT_GAIN,
+    MAX_MOTOR_NOISE,
     PHASE_BINS,
     Person,
     TrackingGains,
@@ -38,6 +39,9 @@ from sim.person import (
 from sim.reflex import ReflexGains, ReflexPerson
 from sim.subjects import Subject
 
+# The tag of the motor noise's random stream (`WalkerConfig.motor_noise`), apart from the
+# subjects' own (`sim.subjects`).
+NOISE_STREAM = 0xB110_0004
 # Preferred stride time at 1.2 m/s for the nominal subject (Winter 1991: natural cadence about
 # 105 steps/min), scaled with the square root of leg length (dynamic similarity, Alexander 1984).
 NOMINAL_STRIDE_S = 1.10
@@ -80,6 +84,10 @@ class WalkerConfig:
         belt_gain: how hard the tracking person keeps its place on the treadmill's belt, of
             the push-off per metre behind (`sim.person.TrackingPerson`; 0: it keeps its own
             pace, the shipped walker's).
+        motor_noise: the tracking person's torque fluctuations, of M g L
+            (`sim.person.TrackingPerson`; 0: none, the shipped walker's).
+        noise_seed: which draw of those fluctuations the walk gets (its generator is seeded by
+            the subject's number and this).
     """
 
     person: PersonKind = "tracking"
@@ -87,6 +95,8 @@ class WalkerConfig:
     fall_height: float = 0.7
     activation_s: float = 0.0
     belt_gain: float = 0.0
+    motor_noise: float = 0.0
+    noise_seed: int = 0
 
     def __post_init__(self) -> None:
         if self.person not in DEFAULT_SUBSTEPS:
@@ -108,6 +118,10 @@ class WalkerConfig:
                 "belt_gain is the tracking person's; the reflex person walks at the pace its "
                 f"reflexes give (got person {self.person!r})"
             )
+        check_range("motor_noise", self.motor_noise, 0.0, MAX_MOTOR_NOISE)
+        if self.motor_noise and self.person != "tracking":
+            raise ConfigError(f"motor_noise is the tracking person's (got person {self.person!r})")
+        check_int("noise_seed", self.noise_seed, 0, 2**63 - 1)
 
     @property
     def ticks(self) -> int:
@@ -181,6 +195,8 @@ class Walker:
                 gains if gains is not None else calibration.gains_for(subject.number),
                 activation_s=self.config.activation_s,
                 belt_gain=self.config.belt_gain,
+                motor_noise=self.config.motor_noise,
+                rng=np.random.default_rng([NOISE_STREAM, subject.number, self.config.noise_seed]),
             )
         # The device's controller sees the same force-plate events as the gait recorder.
         self.device = (

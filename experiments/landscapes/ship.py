@@ -8,10 +8,13 @@ Run after any change to the physics (tests/simulation/test_landscape.py says whe
     python experiments/landscapes/ship.py --only 2 6      # just these subjects' two files
     python experiments/landscapes/ship.py --belt-gain 1 --slack-deg 15 --subjects 16 \
         --surfaces 0                                      # belt1-slack15-subject-*
+    python experiments/landscapes/ship.py --belt-gain 1 --slack-deg 15 --motor-noise 0.005 \
+        --subjects 16 --surfaces 0                        # belt1-slack15-noise0.005-subject-*
 
 `--subjects N` ships the onset landscapes of subjects 0..N-1, `--surfaces M` the two-parameter
 (onset, end) surfaces of subjects 0..M-1; `--person` whose (`LandscapeConfig.person`);
-`--belt-gain` and `--slack-deg` a walker held on the belt and a device fitted otherwise (files
+`--belt-gain`, `--slack-deg` and `--motor-noise` a walker held on the belt, a device fitted
+otherwise and a person whose torques fluctuate (files
 named by `landscape.file_name`, beside the default walker's: `rekey.py` leaves them to this
 script); `--table` prints the Markdown tables (README.md here holds the last ones).
 """
@@ -25,7 +28,7 @@ import numpy as np
 
 from bilo import records
 from sim import landscape
-from sim.commands import add_belt_gain, add_strap_slack, walker_config_of
+from sim.commands import add_belt_gain, add_motor_noise, add_strap_slack, walker_config_of
 from sim.landscape import Config, Landscape, LandscapeConfig, Measured, Surface, SurfaceConfig
 from sim.subjects import subject
 
@@ -106,11 +109,15 @@ def main() -> None:
     )
     add_belt_gain(parser)
     add_strap_slack(parser)
+    add_motor_noise(parser)
     parser.add_argument("--table", action="store_true")
     args = parser.parse_args()
-    walker_config_of(parser, args.person, args.belt_gain, args.slack_deg)
+    walker_config_of(parser, args.person, args.belt_gain, args.slack_deg, args.motor_noise)
     walks = LandscapeConfig(
-        person=args.person, belt_gain=args.belt_gain, slack_dorsiflexion_deg=args.slack_deg
+        person=args.person,
+        belt_gain=args.belt_gain,
+        slack_dorsiflexion_deg=args.slack_deg,
+        motor_noise=args.motor_noise,
     )
     if args.only:
         jobs = [(n, surface, walks) for n in args.only for surface in (True, False)]

@@ -279,3 +279,27 @@ def test_the_backend_gives_a_setting_to_each_leg_at_its_heel_strike(terrain):
         struck = [e for e in walker.events if e.side == "r" and e.kind == "heel_strike"]
         opened |= len(struck) > strikes and walker.device.valves_on[0]
     assert opened
+
+
+def test_the_motor_noise_option_puts_a_fluctuating_person_in_the_loop(asked):
+    options = {"belt_gain": 1, "slack_dorsiflexion_deg": 15, "motor_noise": 0.005}
+
+    def session(seed):
+        backend = sim_backend.create(BackendRequest(subject=0, seed=(seed, 0, 0), options=options))
+        backend.set_mode(Mode.UNPOWERED)
+        breaths = [backend.next_breath().y for _ in range(3)]
+        walker = backend.walker
+        assert walker is not None
+        return walker.config, breaths
+
+    config, breaths = session(1)
+    assert asked[0] == LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15, motor_noise=0.005)
+    assert config.motor_noise == 0.005 and config.noise_seed > 0
+    assert sim_backend.who_walks(asked[0]) == (
+        "tracking person, belt gain 1, strap slack to 15 deg, motor noise 0.005"
+    )
+    # The session's fluctuations come from its seed: again the same, another seed other ones.
+    assert session(1) == (config, breaths)
+    assert session(2)[0].noise_seed != config.noise_seed
+    with pytest.raises(ConfigError, match="motor_noise must be"):
+        sim_backend.create(BackendRequest(subject=0, options={"motor_noise": 0.5}))

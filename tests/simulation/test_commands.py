@@ -109,6 +109,26 @@ def test_walk_with_the_person_keeping_its_place_on_the_belt(
     assert "belt_gain is the tracking person's" in capsys.readouterr().err
 
 
+def test_walk_with_motor_noise(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["walk", "--subject", "0", "--minutes", "0.5", "--no-exo", "--json", "--quiet"]
+    runs = []
+    for noise in ("0.005", "0.005", "0"):
+        assert main([*argv, "--motor-noise", noise]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    noisy, again, quiet = runs
+    assert (noisy["motor_noise"], quiet["motor_noise"]) == (0.005, 0.0)
+    assert not noisy["fell"]
+    # Drawn from the person's seeded generator: the same walk again, bit for bit.
+    assert noisy["metabolic_net_w_per_kg"] == again["metabolic_net_w_per_kg"]
+    # The fluctuations are the person's own torques, so their work is charged: at 0.005 of
+    # M g L subject 0 costs 4.84 W/kg over these 30 s, 4.38 without.
+    assert noisy["metabolic_net_w_per_kg"] > quiet["metabolic_net_w_per_kg"] + 0.25
+    assert main([*argv, "--motor-noise", "0.05"]) == 2
+    assert "motor_noise must be in [0, 0.02]" in capsys.readouterr().err
+    assert main([*argv, "--motor-noise", "0.01", "--person", "reflex"]) == 2
+    assert "motor_noise is the tracking person's" in capsys.readouterr().err
+
+
 def test_walk_in_a_device_whose_strap_is_fitted_shorter(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["walk", "--subject", "0", "--minutes", "0.5", "--unpowered", "--json", "--quiet"]
     assert main([*argv, "--slack-deg", "15"]) == 0

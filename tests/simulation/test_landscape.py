@@ -186,6 +186,8 @@ def test_shipped_landscapes_are_current(config, subjects):
 
 def test_a_walker_option_off_its_default_names_the_file_and_no_other_kind_matches_it():
     assert landscape.file_name(3, BELT_SLACK15) == "belt1-slack15-subject-0003.json"
+    noisy = LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15, motor_noise=0.005)
+    assert landscape.file_name(3, noisy) == "belt1-slack15-noise0.005-subject-0003.json"
     walks = LandscapeConfig(activation_s=0.02, slack_dorsiflexion_deg=17.5)
     assert landscape.file_name(12, SurfaceConfig(walks=walks)) == (
         "activation0.02-slack17.5-surface-0012.json"

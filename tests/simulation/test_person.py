@@ -15,7 +15,9 @@ from sim.person import (
     HIP,
     KNEE,
     KNEE_D,
+    MAX_MOTOR_NOISE,
     MIN_STANCE,
+    MOTOR_NOISE_TAU_S,
     PHASE_BINS,
     REFERENCE_OFFSETS,
     REFERENCE_TOE_OFF,
@@ -28,9 +30,12 @@ from sim.walker import WalkerConfig
 
 
 def _person(
-    gains: TrackingGains | None = None, activation_s: float = 0.0, belt_gain: float = 0.0
+    gains: TrackingGains | None = None,
+    activation_s: float = 0.0,
+    belt_gain: float = 0.0,
+    **noise: object,
 ) -> TrackingPerson:
-    return TrackingPerson(
+    return TrackingPerson(  # type: ignore[arg-type]
         mass_kg=72.0,
         thigh_m=0.44,
         shank_m=0.44,
@@ -41,7 +46,41 @@ def _person(
         activation_s=activation_s,
         belt_gain=belt_gain,
         tick_s=0.008,
+        **noise,
     )
+
+
+def test_motor_noise_is_a_torque_of_its_sd_and_correlation_time_on_each_joint() -> None:
+    # The same person with and without noise, ticked through the same still pose: their
+    # commands differ by the noise alone.
+    quiet, noisy = _person(), _person(motor_noise=0.01, rng=np.random.default_rng(7))
+    arrays = [(np.zeros(6), np.zeros((6, 10))) for _ in range(2)]
+    for person, (ctrl, bias) in zip((quiet, noisy), arrays, strict=True):
+        person.attach(ctrl, bias)
+    qpos, qvel = np.zeros(9), np.zeros(9)
+    qpos[1] = 0.95
+    ticks = 40_000
+    noise = np.empty((ticks, 6))
+    for k in range(ticks):
+        for person in (quiet, noisy):
+            person.control(0.008 * k, qpos, qvel, (400.0, 300.0), [], (0.0, 0.0))
+        noise[k] = arrays[1][0] - arrays[0][0]
+    # SD 0.01 M g L = 0.01 * 72 * 9.81 * 0.95 = 6.71 N m on every joint; 40,000 ticks of a
+    # process correlated over 6.25 ticks hold about 3,200 independent draws (SE of the SD 1.3%).
+    np.testing.assert_allclose(noise.std(axis=0), 6.71, rtol=0.06)
+    # Correlated as exp(-lag / tau): at 6 ticks (48 ms) 0.383.
+    lag = 6
+    corr = [np.corrcoef(noise[:-lag, j], noise[lag:, j])[0, 1] for j in range(6)]
+    np.testing.assert_allclose(corr, np.exp(-lag * 0.008 / MOTOR_NOISE_TAU_S), atol=0.06)
+    # Independent between joints.
+    assert np.abs(np.corrcoef(noise.T)[np.triu_indices(6, 1)]).max() < 0.1
+
+
+def test_motor_noise_needs_a_generator_and_a_level_in_range() -> None:
+    with pytest.raises(ConfigError, match="motor_noise needs the person's random generator"):
+        _person(motor_noise=0.005)
+    with pytest.raises(ConfigError, match=rf"motor_noise must be in \[0, {MAX_MOTOR_NOISE}\]"):
+        _person(motor_noise=0.05, rng=np.random.default_rng(0))
 
 
 def test_stance_reference_runs_on_time_since_heel_strike() -> None:
