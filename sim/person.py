@@ -81,8 +81,9 @@ next); this one's are, to well under 1%, so that its steady cost at one device s
 one limit cycle, which can change abruptly from one onset to the next. `motor_noise` (default 0:
 none, the shipped walker's) adds to each joint's torque an Ornstein-Uhlenbeck fluctuation of SD
 `motor_noise` times M g L and correlation time `MOTOR_NOISE_TAU_S`, drawn from the person's own
-seeded generator. It is the person's torque, so the metabolic model charges its work; the level
-is ours, set by the stride variability it gives, not a measured torque noise.
+seeded generator once the start-up has faded (`STARTUP_S`). It is the person's torque, so the
+metabolic model charges its work; the level is ours, set by the stride variability it gives, not
+a measured torque noise.
 
 Why route (a) is the default: it was the first that walked, and its landscapes are measured and
 shipped. Route (b), `sim.reflex.ReflexPerson` (muscles with compliant tendons under Geyer and
@@ -685,7 +686,10 @@ class TrackingPerson:
             self._drive,
             self._follow,
         )
-        if self._rng is not None:
+        # From the end of the start-up: the first steps from the start pose are the model's own
+        # transient, not a person's gait, and with the noise on them subjects 1, 4 and 5 fell
+        # within 8 s, where none fell once walking (2026-12-25, experiments/landscapes/README.md).
+        if self._rng is not None and time - self._start >= STARTUP_S:
             noise = self._noise
             noise *= self._noise_keep
             noise += self._noise_kick * self._rng.standard_normal(6)

@@ -59,12 +59,16 @@ def test_motor_noise_is_a_torque_of_its_sd_and_correlation_time_on_each_joint() 
         person.attach(ctrl, bias)
     qpos, qvel = np.zeros(9), np.zeros(9)
     qpos[1] = 0.95
-    ticks = 40_000
+    # None in the start-up, from the start pose (`STARTUP_S`); then on every tick.
+    start = round(STARTUP_S / 0.008)
+    ticks = start + 40_000
     noise = np.empty((ticks, 6))
     for k in range(ticks):
         for person in (quiet, noisy):
             person.control(0.008 * k, qpos, qvel, (400.0, 300.0), [], (0.0, 0.0))
         noise[k] = arrays[1][0] - arrays[0][0]
+    assert not noise[:start].any() and noise[start].all()
+    noise = noise[start:]
     # SD 0.01 M g L = 0.01 * 72 * 9.81 * 0.95 = 6.71 N m on every joint; 40,000 ticks of a
     # process correlated over 6.25 ticks hold about 3,200 independent draws (SE of the SD 1.3%).
     np.testing.assert_allclose(noise.std(axis=0), 6.71, rtol=0.06)
