@@ -22,6 +22,8 @@ SHIPPED_REFLEX_SUBJECTS = range(16)
 # Held on the belt in the shorter strap's device (`experiments/landscapes/README.md`).
 BELT_SLACK15 = LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15)
 SHIPPED_BELT_SLACK15_SUBJECTS = range(16)
+# The same with the person's motor noise (`experiments/landscapes/README.md`, "Motor noise").
+BELT_SLACK15_NOISE = LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15, motor_noise=0.005)
 
 
 def test_grid_covers_the_mapped_range(tiny_config):
@@ -169,8 +171,9 @@ REFLEX = LandscapeConfig(person="reflex")
         (REFLEX, SHIPPED_REFLEX_SUBJECTS),
         (SurfaceConfig(walks=REFLEX), SHIPPED_REFLEX_SUBJECTS),
         (BELT_SLACK15, SHIPPED_BELT_SLACK15_SUBJECTS),
+        (BELT_SLACK15_NOISE, SHIPPED_BELT_SLACK15_SUBJECTS),
     ],
-    ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D", "belt, slack 15 1-D"],
+    ids=["1-D", "2-D", "reflex 1-D", "reflex 2-D", "belt, slack 15 1-D", "and noise 1-D"],
 )
 def test_shipped_landscapes_are_current(config, subjects):
     """The package's landscapes and surfaces were computed by the present physics (else CI
@@ -186,8 +189,9 @@ def test_shipped_landscapes_are_current(config, subjects):
 
 def test_a_walker_option_off_its_default_names_the_file_and_no_other_kind_matches_it():
     assert landscape.file_name(3, BELT_SLACK15) == "belt1-slack15-subject-0003.json"
-    noisy = LandscapeConfig(belt_gain=1, slack_dorsiflexion_deg=15, motor_noise=0.005)
-    assert landscape.file_name(3, noisy) == "belt1-slack15-noise0.005-subject-0003.json"
+    assert (
+        landscape.file_name(3, BELT_SLACK15_NOISE) == "belt1-slack15-noise0.005-subject-0003.json"
+    )
     walks = LandscapeConfig(activation_s=0.02, slack_dorsiflexion_deg=17.5)
     assert landscape.file_name(12, SurfaceConfig(walks=walks)) == (
         "activation0.02-slack17.5-surface-0012.json"
@@ -195,11 +199,17 @@ def test_a_walker_option_off_its_default_names_the_file_and_no_other_kind_matche
     # Each kind's files are found by the pattern of its own names (ship.py, rekey.py).
     names = [
         landscape.file_name(3, config)
-        for config in (LandscapeConfig(), REFLEX, BELT_SLACK15, LandscapeConfig(belt_gain=1))
+        for config in (
+            LandscapeConfig(),
+            REFLEX,
+            BELT_SLACK15,
+            LandscapeConfig(belt_gain=1),
+            BELT_SLACK15_NOISE,
+        )
     ]
     patterns = [name.replace("0003", "*") for name in names]
     matches = [[fnmatch(name, pattern) for name in names] for pattern in patterns]
-    assert matches == [[i == j for j in range(4)] for i in range(4)]
+    assert matches == [[i == j for j in range(5)] for i in range(5)]
 
 
 def test_a_surface_walks_where_the_valve_opens_and_is_unpowered_elsewhere(surface, terrain):

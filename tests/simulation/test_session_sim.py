@@ -90,6 +90,27 @@ def test_surrogate_study_steps_toward_the_optimum_where_the_landscapes_are_deep(
         assert toward or abs(r["p_start"] - r["p_optimum"]) <= WITHIN, r["subject"]
 
 
+@pytest.mark.slow
+def test_surrogate_study_moves_toward_the_optimum_where_the_landscapes_are_smooth(tmp_path):
+    """The seeded regression of convergence closest to the seed's: the shipped landscapes of the
+    person held on the belt in the shorter strap's device whose joint torques fluctuate
+    (`motor_noise` 0.005; 10.6-15.1% deep, one interior minimum for 12 of 16,
+    `experiments/landscapes/README.md`, "Motor noise")."""
+    options = {"belt_gain": 1, "slack_dorsiflexion_deg": 15, "motor_noise": 0.005}
+    runs = _surrogate_runs(tmp_path, options)
+    errors = np.array([r["p_error"] for r in runs])
+    starts = np.array([abs(r["p_start"] - r["p_optimum"]) for r in runs])
+    assert errors.mean() <= SMOOTH_ERROR_BOUND < starts.mean()
+    stepped = [r for r in runs if r["steps"] > 0]
+    assert len(stepped) >= SMOOTH_MIN_STEPPED
+    nearer = [
+        r
+        for r in stepped
+        if abs(r["p_final"] - r["p_optimum"]) < abs(r["p_start"] - r["p_optimum"])
+    ]
+    assert len(nearer) >= SMOOTH_MIN_NEARER_FRACTION * len(stepped)
+
+
 # Recorded on the landscapes of the least-effort calibrations (2026-12-25, sim/calibrate.py;
 # subjects 0-15), the breath noise at each subject's SNR of a person's gross cost
 # (sim.backend.breathing_of): the seed's optimizer ended 0.189 from the optima on average
@@ -111,3 +132,11 @@ SURROGATE_MIN_STEPPED = 2
 # about two standard errors of margin; the step count a third of the 22.
 DEEP_ERROR_BOUND = 0.068
 DEEP_MIN_STEPPED = 15
+# Recorded on the same person with motor noise 0.005 (2026-12-25, last; optima 0.263-0.399): the
+# runs ended 0.052 from the optima on average (standard error 0.004) from starts 0.100 away; 25 of
+# 48 stepped and 24 of them ended nearer (subject 7 on one seed stepped from 0.451 across its
+# optimum at 0.399 to 0.321). The error bound leaves two standard errors of margin; the step
+# count a fifth of the 25.
+SMOOTH_ERROR_BOUND = 0.060
+SMOOTH_MIN_STEPPED = 20
+SMOOTH_MIN_NEARER_FRACTION = 0.9
