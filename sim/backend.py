@@ -282,8 +282,10 @@ def create(request: BackendRequest) -> SimBackend:
     subject = draw_subject(request.subject)
     terrain = landscape_of(subject, walks)
     truth = truth_of(subject, terrain, request.parameters, walks)
-    rng = np.random.default_rng(np.random.SeedSequence(request.seed))
+    entropy = np.random.SeedSequence(request.seed)
+    rng = np.random.default_rng(entropy)
     breathing = breathing_of(subject, terrain, options)
-    # The session's own motor noise, from its seed without drawing on the breaths' stream.
-    noise_seed = int(np.random.SeedSequence(request.seed).generate_state(1, np.uint64)[0] >> 1)
+    # The session's own motor noise, from its seed without drawing on the breaths' stream (a
+    # SeedSequence's state is a pure function of its entropy).
+    noise_seed = int(entropy.generate_state(1, np.uint64)[0] >> 1)
     return SimBackend(subject, terrain, breathing, rng, walks, truth=truth, noise_seed=noise_seed)
